@@ -1,0 +1,15 @@
+"""Goal-conditioned environments for gcil-jax."""
+from envs.base import EnvState, GoalEnv, auto_reset_step
+from envs.four_rooms import FourRooms
+
+REGISTRY = {"four_rooms": FourRooms}
+
+
+def make(name: str) -> GoalEnv:
+    """Build a registered environment by name."""
+    if name not in REGISTRY:
+        raise ValueError(f"unknown env {name!r}; available: {', '.join(sorted(REGISTRY))}")
+    return REGISTRY[name]()
+
+
+__all__ = ["EnvState", "GoalEnv", "FourRooms", "REGISTRY", "make", "auto_reset_step"]

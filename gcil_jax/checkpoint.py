@@ -1,0 +1,40 @@
+"""Orbax checkpoints of the full learner state plus the driver's progress (JSON)."""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+from flax import serialization
+
+
+def manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
+    return ocp.CheckpointManager(
+        os.path.abspath(directory),
+        options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True),
+    )
+
+
+def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict) -> None:
+    """Save synchronously (the buffer is donated to the next chunk, so wait here)."""
+    state = serialization.to_state_dict(jax.device_get(learner))
+    mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
+             force=True)
+    mgr.wait_until_finished()
+
+
+def latest_step(mgr: ocp.CheckpointManager) -> int | None:
+    return mgr.latest_step()
+
+
+def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None) -> tuple[Any, dict]:
+    """Restore into the structure of ``template`` (a freshly initialised learner)."""
+    step = mgr.latest_step() if step is None else step
+    if step is None:
+        raise FileNotFoundError("no checkpoint found")
+    target = serialization.to_state_dict(template)
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+    out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                    meta=ocp.args.JsonRestore()))
+    return serialization.from_state_dict(template, out["state"]), dict(out["meta"])

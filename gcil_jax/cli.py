@@ -1,0 +1,197 @@
+"""Command line: ``gcil-jax train | eval | demos``."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+
+from gcil_jax.config import ALGOS, SCHEDULES, Config, with_schedule
+
+_SCHEDULE_FIELDS = ("n_envs", "updates_per_cycle", "cycles_per_chunk", "chunks_per_iter")
+
+
+def _positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _prob(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {v}")
+    return v
+
+
+def _nonneg(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def _hidden(s: str) -> tuple[int, ...]:
+    try:
+        v = tuple(int(x) for x in s.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated sizes like 256,256, got {s!r}") from None
+    if not v or min(v) < 1:
+        raise argparse.ArgumentTypeError(f"layer sizes must be >= 1, got {s!r}")
+    return v
+
+
+def _env_names():
+    from envs import REGISTRY
+
+    return sorted(REGISTRY)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos}")
+
+    t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
+        "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), "
+        "vmapped over seeds. Writes config.json, metrics.csv/.jsonl, coverage.png and checkpoints "
+        "into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
+    d = Config()
+    t.add_argument("--env", choices=_env_names(), default=None, help=f"task (default {d.env})")
+    t.add_argument("--algo", choices=ALGOS, default=None,
+                   help="her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
+                        f"bc_her: DDPG+HER plus an annealed BC loss (default {d.algo})")
+    t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program (default 1)")
+    t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
+    t.add_argument("--demos", default=None, metavar="FILE",
+                   help="demonstration .npz (gcil-jax demos); default: --n-demos built-in expert demos generated on the fly")
+    t.add_argument("--n-demos", type=_positive_int, default=None, help=f"number of built-in demos (default {d.n_demos})")
+    t.add_argument("--total-steps", type=_positive_int, default=None,
+                   help=f"training budget in env steps, rounded up to whole iterations; gradient updates for --algo bc (default {d.total_steps})")
+    t.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
+    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps are taken from DIR/config.json)")
+    t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
+                   help="paper: 1 env x 300 steps + 200 updates per cycle, 250 cycles (75k steps) per iteration; "
+                        "fast: 8 envs + 100 updates per cycle, 25 cycles (60k steps) per iteration (default fast)")
+    t.add_argument("--n-envs", type=_positive_int, default=None, help="parallel envs (episodes) per cycle (overrides the schedule)")
+    t.add_argument("--updates-per-cycle", type=_positive_int, default=None, help="gradient updates per cycle (overrides the schedule)")
+    t.add_argument("--cycles-per-chunk", type=_positive_int, default=None, help="cycles per compiled chunk (overrides the schedule)")
+    t.add_argument("--chunks-per-iter", type=_positive_int, default=None, help="chunks per iteration; evaluation, logging and checkpoints happen once per iteration")
+    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 256,256)")
+    t.add_argument("--batch-size", type=_positive_int, default=None, help=f"agent transitions per update (default {d.batch_size})")
+    t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
+    t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
+    t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
+    t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
+    t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
+    t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
+    t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
+    t.add_argument("--eval-noise", type=_nonneg, default=None, help="Gaussian action noise during evaluation (0.15 = the original protocol; default 0: deterministic)")
+    t.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
+    e.add_argument("run_dir", metavar="RUN_DIR")
+    e.add_argument("--eval-noise", type=_nonneg, default=None, help="override the run's evaluation noise")
+
+    m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
+    m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
+    m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
+    m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
+    m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
+    m.add_argument("--state-only", action="store_true", help="omit the actions")
+    return p
+
+
+def _train_config(a: argparse.Namespace) -> Config:
+    base = Config()
+    if a.schedule is not None:
+        base = with_schedule(base, a.schedule)
+    over = {}
+    for f in dataclasses.fields(Config):
+        v = getattr(a, f.name, None)
+        if v is not None and f.name != "schedule":
+            over[f.name] = v
+    if a.no_expert_relabel:
+        over["expert_relabel"] = False
+    if a.q_filter:
+        over["q_filter"] = True
+    cfg = dataclasses.replace(base, **over)
+    if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != SCHEDULES[cfg.schedule][k] for k in _SCHEDULE_FIELDS):
+        cfg = dataclasses.replace(cfg, schedule="custom")
+    return cfg.validate()
+
+
+def cmd_train(a) -> int:
+    from gcil_jax.driver import run
+
+    if a.resume:
+        path = os.path.join(a.resume, "config.json")
+        if not os.path.exists(path):
+            raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
+        with open(path) as f:
+            cfg = Config.from_dict(json.load(f))
+        if a.total_steps is not None:
+            cfg = dataclasses.replace(cfg, total_steps=a.total_steps)
+        out = a.resume
+    else:
+        cfg = _train_config(a)
+        out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
+    print(f"run directory: {out}")
+    res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress)
+    if res.rows:
+        last = res.rows[-1]
+        print(f"iteration {last['iteration']}: {last['env_steps']:,} env steps, {last['updates']:,} updates, "
+              f"coverage {last['coverage']:.3f}")
+    return 130 if res.status == "interrupted" else 0
+
+
+def cmd_eval(a) -> int:
+    from gcil_jax.driver import evaluate_run
+
+    print(json.dumps(evaluate_run(a.run_dir, a.eval_noise), indent=2))
+    return 0
+
+
+def cmd_demos(a) -> int:
+    import envs
+    from gcil_jax import demos as dm
+
+    env = envs.make(a.env)
+    eps = dm.generate(env, a.n, seed=a.seed)
+    dm.save(a.out, env, eps, include_actions=not a.state_only)
+    import numpy as np
+
+    succ = np.asarray(env.is_success(eps.ag[np.arange(a.n), eps.length], eps.goal)).mean()
+    print(f"wrote {a.n} {a.env} demonstrations to {a.out} (mean length {float(np.mean(eps.length)):.1f}, success {succ:.2f})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parser().parse_args(argv)
+    from gcil_jax.demos import DemoFileError
+    from gcil_jax.driver import TrainingError
+
+    try:
+        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos}[a.cmd](a)
+    except (ValueError, DemoFileError, TrainingError, FileNotFoundError) as e:
+        print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("gcil-jax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Run configuration: one frozen dataclass, resolved before tracing.
+
+Every field is static for the compiled chunk, so a run compiles once.  Two schedule
+presets exist: ``paper`` (1 rollout + 200 updates per cycle, 250 cycles = one 75k-step
+iteration, as in the authors' code) and ``fast`` (the default: more parallel envs per
+cycle, fewer updates per env step, which reaches coverage sooner in wall-clock time on a
+CPU).  See README, "Schedules".
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+ALGOS = ("her", "bc", "bc_her")
+ENV_ALGOS = ("her", "bc_her")  # algorithms that collect environment data
+DEMO_ALGOS = ("bc", "bc_her")  # algorithms that read demonstrations
+
+SCHEDULES: dict[str, dict[str, int]] = {
+    # cycles_per_iter * n_envs * horizon = env steps per iteration (75k in Four Rooms)
+    "paper": dict(n_envs=1, updates_per_cycle=200, cycles_per_chunk=25, chunks_per_iter=10),
+    "fast": dict(n_envs=8, updates_per_cycle=100, cycles_per_chunk=5, chunks_per_iter=5),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    # what to run
+    env: str = "four_rooms"
+    algo: str = "her"
+    seed: int = 0
+    seeds: int = 1
+    total_steps: int = 600_000  # env steps (gradient updates for algo=bc)
+    # schedule
+    schedule: str = "fast"
+    n_envs: int = 8
+    updates_per_cycle: int = 100
+    cycles_per_chunk: int = 5
+    chunks_per_iter: int = 5
+    # DDPG
+    hidden: tuple[int, ...] = (256, 256)
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-4
+    polyak: float = 0.95
+    batch_size: int = 256
+    expert_batch_size: int = 96
+    random_eps: float = 0.3
+    noise_eps: float = 0.15
+    action_l2: float = 0.0
+    norm_clip: float = 5.0
+    gamma: float | None = None  # None: 1 - 1/horizon
+    # replay and hindsight
+    buffer_episodes: int = 0  # 0: 1e6 transitions' worth of episodes
+    relabel_p: float = 0.8
+    expert_relabel: bool = True
+    expert_relabel_p: float = 1.0  # Algorithm 1 relabels every expert transition
+    # demonstrations
+    n_demos: int = 20
+    demo_seed: int = 0  # built-in demos; independent of the training seeds
+    demos: str | None = None
+    # BC
+    bc_beta: float = 0.1
+    bc_anneal: float = 0.9
+    bc_anneal_every: int = 250  # rollouts
+    q_filter: bool = False
+    # evaluation
+    eval_noise: float = 0.0
+
+    @property
+    def env_steps_per_cycle(self) -> int:
+        from envs import make
+
+        return self.n_envs * make(self.env).horizon
+
+    @property
+    def uses_env(self) -> bool:
+        return self.algo in ENV_ALGOS
+
+    @property
+    def uses_demos(self) -> bool:
+        return self.algo in DEMO_ALGOS
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Config":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown config keys: {', '.join(sorted(unknown))}")
+        d = dict(d)
+        if "hidden" in d:
+            d["hidden"] = tuple(d["hidden"])
+        return cls(**d)
+
+    def validate(self) -> "Config":
+        from envs import REGISTRY
+
+        if self.env not in REGISTRY:
+            raise ValueError(f"unknown env {self.env!r}; choose from {', '.join(sorted(REGISTRY))}")
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
+        if self.schedule not in SCHEDULES and self.schedule != "custom":
+            raise ValueError(f"unknown schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}")
+        for name in ("seeds", "n_envs", "updates_per_cycle", "cycles_per_chunk", "chunks_per_iter",
+                     "batch_size", "expert_batch_size", "n_demos", "total_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
+        if any(h < 1 for h in self.hidden):
+            raise ValueError("hidden layer sizes must be >= 1")
+        return self
+
+
+def with_schedule(cfg: Config, name: str) -> Config:
+    """Return ``cfg`` with a named schedule preset applied."""
+    if name not in SCHEDULES:
+        raise ValueError(f"unknown schedule {name!r}; choose from {', '.join(SCHEDULES)}")
+    return dataclasses.replace(cfg, schedule=name, **SCHEDULES[name])

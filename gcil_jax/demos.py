@@ -1,0 +1,140 @@
+"""Demonstrations: scripted-expert rollouts and the ``.npz`` demo-file format.
+
+A demo file holds ``states (n, T+1, obs_dim)``, ``actions (n, T, act_dim)``,
+``goals (n, goal_dim)``, ``lengths (n,)`` (transitions up to and including the first
+success), ``env`` and ``version``.  Rows past ``lengths[i]`` are padding.  Files are read
+with ``allow_pickle=False`` and validated; every problem raises :class:`DemoFileError`
+with a message naming the key and what is wrong.
+"""
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.base import GoalEnv
+from gcil_jax.buffer import Episodes
+
+
+class DemoFileError(ValueError):
+    """A demonstration file is missing, malformed or for another environment."""
+
+
+def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Array | None = None):
+    """Roll out ``policy(obs, goal, key) -> action`` (batched over ``n`` envs) for one
+    horizon.  Returns :class:`Episodes` (lengths cut at the first success) and the per
+    episode success flag."""
+    k_reset, k_act = jax.random.split(key)
+    keys = jax.random.split(k_reset, n)
+    s0 = jax.vmap(env.reset)(keys) if goals is None else jax.vmap(env.reset_to)(keys, goals)
+
+    def body(carry, k):
+        s = carry
+        a = policy(s.obs, s.goal, k)
+        s2 = jax.vmap(env.step)(s, a)
+        return s2, (s2.obs, a)
+
+    _, (obs, act) = jax.lax.scan(body, s0, jax.random.split(k_act, env.horizon))
+    obs = jnp.concatenate([s0.obs[None], obs], 0).swapaxes(0, 1)  # (n, T+1, od)
+    act = act.swapaxes(0, 1)
+    ag = env.achieved_goal(obs)
+    succ = env.is_success(ag[:, 1:], s0.goal[:, None])  # (n, T): transition t reached goal
+    any_succ = succ.any(axis=1)
+    length = jnp.where(any_succ, jnp.argmax(succ, axis=1) + 1, env.horizon).astype(jnp.int32)
+    return Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length), any_succ
+
+
+def noisy_expert(env: GoalEnv, eps: float = 0.0, sigma: float = 0.0):
+    """The scripted expert, batched; with probability ``eps`` a uniform random action,
+    else the expert action plus ``N(0, sigma^2)``, clipped to ``[-1, 1]``."""
+
+    def policy(obs, goal, key):
+        a = jax.vmap(env.expert_action)(obs, goal)
+        k1, k2, k3 = jax.random.split(key, 3)
+        a = a + sigma * jax.random.normal(k1, a.shape)
+        rand = jax.random.uniform(k2, a.shape, minval=-1.0, maxval=1.0)
+        use_rand = jax.random.uniform(k3, a.shape[:1]) < eps
+        return jnp.clip(jnp.where(use_rand[:, None], rand, a), -1.0, 1.0)
+
+    return policy
+
+
+def generate(env: GoalEnv, n: int, seed: int = 0, eps: float = 0.0, sigma: float = 0.0) -> Episodes:
+    """``n`` expert demonstrations towards goals from the env's goal sampler."""
+    fn = jax.jit(lambda k: collect_episodes(env, noisy_expert(env, eps, sigma), k, n))
+    eps_, _ = fn(jax.random.PRNGKey(seed))
+    return eps_
+
+
+def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True) -> None:
+    arrays = dict(states=np.asarray(demos.obs), goals=np.asarray(demos.goal),
+                  lengths=np.asarray(demos.length), env=np.asarray(env.name),
+                  version=np.asarray(env.version))
+    if include_actions:
+        arrays["actions"] = np.asarray(demos.actions)
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    with open(path, "wb") as f:  # np.savez would append .npz to a name without it
+        np.savez(f, **arrays)
+
+
+def load(path: str, env: GoalEnv, require_actions: bool = True) -> tuple[Episodes, bool]:
+    """Read and validate a demo file for ``env``; returns (episodes, has_actions)."""
+    if not os.path.isfile(path):
+        raise DemoFileError(f"demo file {path!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile.BadZipFile, ValueError (pickled objects), OSError
+        raise DemoFileError(f"demo file {path!r} is not a readable .npz archive ({type(e).__name__}: {e})") from None
+    for k in ("states", "goals", "lengths", "env"):
+        if k not in data:
+            raise DemoFileError(f"demo file {path!r} lacks key {k!r} (has: {', '.join(sorted(data)) or 'nothing'})")
+    name = str(data["env"])
+    if name != env.name:
+        raise DemoFileError(f"demo file {path!r} is for env {name!r}, not {env.name!r}")
+    if "version" in data and int(data["version"]) != env.version:
+        raise DemoFileError(f"demo file {path!r} is for {env.name} version {int(data['version'])}, "
+                            f"this is version {env.version}")
+    T = env.horizon
+    states, goals, lengths = data["states"], data["goals"], data["lengths"]
+    if states.ndim != 3 or states.shape[1:] != (T + 1, env.obs_dim):
+        raise DemoFileError(f"demo key 'states' has shape {states.shape}, expected (n, {T + 1}, {env.obs_dim})")
+    n = states.shape[0]
+    if n < 1:
+        raise DemoFileError("demo file holds no demonstrations")
+    if goals.shape != (n, env.goal_dim):
+        raise DemoFileError(f"demo key 'goals' has shape {goals.shape}, expected ({n}, {env.goal_dim})")
+    if lengths.shape != (n,) or not np.issubdtype(lengths.dtype, np.integer):
+        raise DemoFileError(f"demo key 'lengths' must be {n} integers, got shape {lengths.shape} dtype {lengths.dtype}")
+    if (lengths < 1).any() or (lengths > T).any():
+        raise DemoFileError(f"demo key 'lengths' must lie in [1, {T}], got [{lengths.min()}, {lengths.max()}]")
+    arrays = {"states": states, "goals": goals}
+    has_actions = "actions" in data
+    if has_actions:
+        actions = data["actions"]
+        if actions.shape != (n, T, env.act_dim):
+            raise DemoFileError(f"demo key 'actions' has shape {actions.shape}, expected ({n}, {T}, {env.act_dim})")
+        arrays["actions"] = actions
+    elif require_actions:
+        raise DemoFileError(f"demo file {path!r} has no 'actions' (state-only), but this method needs expert actions")
+    else:
+        actions = np.zeros((n, T, env.act_dim), np.float32)
+    for k, v in arrays.items():
+        if not np.issubdtype(v.dtype, np.floating):
+            raise DemoFileError(f"demo key {k!r} must be floating point, got {v.dtype}")
+        valid = v if k == "goals" else _valid_rows(v, lengths + (1 if k == "states" else 0))
+        if not np.isfinite(valid).all():
+            raise DemoFileError(f"demo key {k!r} contains NaN or inf")
+    states = states.astype(np.float32)
+    eps = Episodes(obs=jnp.asarray(states), ag=env.achieved_goal(jnp.asarray(states)),
+                   actions=jnp.asarray(actions, jnp.float32), goal=jnp.asarray(goals, jnp.float32),
+                   length=jnp.asarray(lengths, jnp.int32))
+    return eps, has_actions
+
+
+def _valid_rows(v: np.ndarray, upto: np.ndarray) -> np.ndarray:
+    mask = np.arange(v.shape[1])[None, :] < upto[:, None]
+    return v[mask]

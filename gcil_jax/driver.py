@@ -1,0 +1,290 @@
+"""The Python driver: chunks in a loop; progress, evaluation, logs, plots, checkpoints.
+
+Everything numeric happens inside the compiled chunk; this loop only moves small metric
+dictionaries to the host.  A run directory holds::
+
+    config.json        resolved configuration
+    metrics.csv/.jsonl one row per iteration
+    coverage.png       coverage curve (per seed and mean)
+    checkpoints/       orbax checkpoints of the full learner state
+    tb/                TensorBoard events (with --tensorboard)
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import signal
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from gcil_jax import buffer as rb
+from gcil_jax import checkpoint as ckpt
+from gcil_jax import demos as dm
+from gcil_jax.config import Config
+from gcil_jax.train import TrainFns, make_train
+
+
+class TrainingError(RuntimeError):
+    """A run cannot go on (diverged, bad resume directory, ...); the message says why."""
+
+
+@dataclasses.dataclass
+class RunResult:
+    rows: list[dict]
+    learner: object
+    status: str  # "done" | "interrupted" | "stopped"
+
+
+def steps_per_iter(cfg: Config, env) -> int:
+    """Env steps per iteration (gradient updates for algo=bc)."""
+    cycles = cfg.cycles_per_chunk * cfg.chunks_per_iter
+    return cycles * (cfg.n_envs * env.horizon if cfg.uses_env else cfg.updates_per_cycle)
+
+
+def load_demos(cfg: Config, env):
+    if not cfg.uses_demos:
+        return None
+    if cfg.demos:
+        eps, _ = dm.load(cfg.demos, env, require_actions=True)
+        return eps
+    return dm.generate(env, cfg.n_demos, seed=cfg.demo_seed)
+
+
+def build(cfg: Config):
+    env = envs.make(cfg.env)
+    demos = load_demos(cfg, env)
+    fns = make_train(cfg, env, demos)
+    return env, demos, fns
+
+
+def _seed_ids(cfg: Config):
+    return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
+
+
+def _read_rows(path: str) -> list[dict]:
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def _write_rows(out: str, rows: list[dict]) -> None:
+    with open(os.path.join(out, "metrics.jsonl"), "w") as f:
+        for r in rows:
+            f.write(json.dumps(r) + "\n")
+    if rows:
+        keys = list(rows[0].keys())
+        with open(os.path.join(out, "metrics.csv"), "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
+
+
+def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
+        tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = print,
+        plot: bool = True) -> RunResult:
+    """Train ``cfg`` into run directory ``out`` (continuing it when ``resume``).
+
+    ``max_iters`` stops after that many iterations *in total* (for tests and demos of
+    resume); the run can be continued later with ``resume=True``.
+    """
+    cfg.validate()
+    os.makedirs(out, exist_ok=True)
+    cfg_path = os.path.join(out, "config.json")
+    if resume:
+        if not os.path.exists(cfg_path):
+            raise TrainingError(f"cannot resume: {out!r} has no config.json")
+    with open(cfg_path, "w") as f:
+        f.write(cfg.to_json())
+    env, demos, fns = build(cfg)
+    per_iter = steps_per_iter(cfg, env)
+    n_iters = max(1, math.ceil(cfg.total_steps / per_iter))
+    if max_iters is not None:
+        n_iters = min(n_iters, max_iters)
+    mgr = ckpt.manager(os.path.join(out, "checkpoints"))
+
+    learner = fns.init(_seed_ids(cfg))
+    meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}
+    rows: list[dict] = []
+    if resume:
+        if ckpt.latest_step(mgr) is None:
+            raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
+        learner, meta = ckpt.restore(mgr, learner)
+        rows = [r for r in _read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
+        _write_rows(out, rows)
+        log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
+            f"({int(np.asarray(learner.env_steps)[0])} env steps)")
+    else:
+        for name in ("metrics.jsonl", "metrics.csv"):
+            if os.path.exists(os.path.join(out, name)):
+                os.remove(os.path.join(out, name))
+    if cfg.uses_env:
+        b = learner.buffer
+        log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
+            f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}")
+
+    t0 = time.perf_counter()
+    compiled = fns.chunk.lower(learner).compile()
+    compile_s = time.perf_counter() - t0
+    log(f"compiled chunk in {compile_s:.1f} s ({cfg.cycles_per_chunk} cycles x {cfg.updates_per_cycle} updates, "
+        f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''})")
+
+    writer = None
+    if tensorboard:
+        from tensorboardX import SummaryWriter
+
+        writer = SummaryWriter(os.path.join(out, "tb"))
+
+    stop = {"signal": None}
+
+    def _handler(signum, frame):
+        if stop["signal"] is not None:  # second signal: give up at once
+            raise KeyboardInterrupt
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    bar = _progress(progress, n_iters * cfg.chunks_per_iter, meta["iteration"] * cfg.chunks_per_iter + meta["chunk"])
+    status = "done"
+    elapsed0 = meta["elapsed"]
+    wall0 = time.perf_counter()
+    try:
+        it, ch = meta["iteration"], meta["chunk"]
+        iter_t, iter_steps0, iter_upd0 = time.perf_counter(), None, None
+        infos = [{k: np.asarray(v) for k, v in d.items()} for d in meta.get("infos", [])]
+        while it < n_iters:
+            if iter_steps0 is None:
+                iter_steps0 = int(np.asarray(learner.env_steps)[0])
+                iter_upd0 = int(np.asarray(learner.updates)[0])
+                iter_t = time.perf_counter()
+            learner, info = compiled(learner)
+            info = jax.device_get(info)
+            bad = [k for k, v in info.items() if not np.all(np.isfinite(v))]
+            if bad:
+                raise TrainingError(f"non-finite {', '.join(bad)} at iteration {it + 1}; stopped. "
+                                    f"The last good checkpoint is kept in {os.path.join(out, 'checkpoints')}")
+            infos.append(info)
+            ch += 1
+            bar.advance(learner, info)
+            if ch == cfg.chunks_per_iter:
+                train_s = time.perf_counter() - iter_t
+                env_steps = int(np.asarray(learner.env_steps)[0])
+                updates = int(np.asarray(learner.updates)[0])
+                te = time.perf_counter()
+                cov = np.asarray(fns.evaluate(learner))
+                eval_s = time.perf_counter() - te
+                it, ch = it + 1, 0
+                row = {"iteration": it, "env_steps": env_steps, "updates": updates,
+                       "coverage": float(cov.mean())}
+                row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(cov)})
+                means = {k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]}
+                row.update(means)
+                row.update(wall_time=round(elapsed0 + time.perf_counter() - wall0, 3),
+                           env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
+                           updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
+                           eval_s=round(eval_s, 3))
+                rows.append(row)
+                infos = []
+                iter_steps0 = None
+                _write_rows(out, rows)
+                if writer is not None:
+                    for k, v in row.items():
+                        if k != "iteration":
+                            writer.add_scalar(k, v, env_steps if cfg.uses_env else updates)
+                    writer.flush()
+                if plot:
+                    from gcil_jax.plots import coverage_curve
+
+                    coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
+                bar.iteration(it, row)
+                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0,
+                                             "elapsed": elapsed0 + time.perf_counter() - wall0})
+            if stop["signal"] is not None and it < n_iters:
+                if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
+                    partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
+                    ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
+                              {"iteration": it, "chunk": ch, "infos": partial,
+                               "elapsed": elapsed0 + time.perf_counter() - wall0})
+                status = "interrupted"
+                break
+        if it >= n_iters and max_iters is not None and n_iters < math.ceil(cfg.total_steps / per_iter):
+            status = "stopped"
+    finally:
+        bar.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+        if writer is not None:
+            writer.close()
+        mgr.wait_until_finished()
+        mgr.close()
+    if status == "interrupted":
+        log(f"interrupted: checkpoint saved; continue with: gcil-jax train --resume {out}")
+    return RunResult(rows=rows, learner=learner, status=status)
+
+
+class _progress:
+    """A rich progress bar (or nothing) showing iteration, env steps, coverage, speed."""
+
+    def __init__(self, enabled: bool, total: int, done: int):
+        self.p = None
+        self.last = {}
+        self.t = time.perf_counter()
+        if not enabled:
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.p = Progress(TextColumn("[bold]train"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                          TimeRemainingColumn(), TextColumn("{task.fields[info]}"))
+        self.p.start()
+        self.task = self.p.add_task("train", total=total, completed=done, info="")
+
+    def advance(self, learner, info):
+        if self.p is None:
+            return
+        steps = int(np.asarray(learner.env_steps)[0])
+        upd = int(np.asarray(learner.updates)[0])
+        now = time.perf_counter()
+        speed = ""
+        if self.last:
+            dt = max(now - self.t, 1e-9)
+            speed = f" | {(steps - self.last['s']) / dt:,.0f} steps/s {(upd - self.last['u']) / dt:,.0f} upd/s"
+        self.last.update(s=steps, u=upd)
+        self.t = now
+        cov = self.last.get("cov", float("nan"))
+        self.p.update(self.task, advance=1,
+                      info=f"it {self.last.get('it', 0)} | {steps:,} env steps | coverage {cov:.3f}{speed}")
+
+    def iteration(self, it, row):
+        self.last.update(it=it, cov=row["coverage"])
+
+    def close(self):
+        if self.p is not None:
+            self.p.stop()
+
+
+def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
+    """Restore a run's latest checkpoint and evaluate coverage per seed."""
+    cfg_path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(cfg_path):
+        raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
+    with open(cfg_path) as f:
+        cfg = Config.from_dict(json.load(f))
+    if eval_noise is not None:
+        cfg = dataclasses.replace(cfg, eval_noise=eval_noise)
+    env, demos, fns = build(cfg)
+    mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
+    if ckpt.latest_step(mgr) is None:
+        raise TrainingError(f"{run_dir!r} holds no checkpoint")
+    learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)))
+    mgr.close()
+    cov = np.asarray(fns.evaluate(learner))
+    return {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0]),
+            "coverage": float(cov.mean()),
+            "coverage_per_seed": {str(cfg.seed + i): float(c) for i, c in enumerate(cov)}}

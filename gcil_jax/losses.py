@@ -1,0 +1,77 @@
+"""DDPG critic and actor (+ behaviour cloning, + Q-filter) losses.
+
+All losses take already-normalised inputs via ``norm`` and pure ``apply`` functions, so
+they are plain functions of parameters and batches (easy to test on a fixed batch).
+"""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from gcil_jax.buffer import Transition
+from gcil_jax.networks import Normalizer
+
+ApplyActor = Callable[..., jax.Array]
+ApplyCritic = Callable[..., jax.Array]
+
+
+class Nets(NamedTuple):
+    actor: ApplyActor  # (params, obs_n, goal_n) -> action
+    critic: ApplyCritic  # (params, obs_n, goal_n, action) -> q
+    norm_clip: float
+
+
+def critic_loss(critic_params, target_actor, target_critic, nets: Nets, norm: Normalizer,
+                batch: Transition, reward: jax.Array, done: jax.Array, gamma: float,
+                clip_lo: float, clip_hi: float):
+    """Mean squared TD error with a target clipped to ``[clip_lo, clip_hi]``; the
+    bootstrap is cut where the transition reaches the goal (termination at success)."""
+    o, g = norm(batch.obs, batch.goal, nets.norm_clip)
+    o2, _ = norm(batch.next_obs, batch.goal, nets.norm_clip)
+    q = nets.critic(critic_params, o, g, batch.action)
+    a2 = nets.actor(target_actor, o2, g)
+    q2 = nets.critic(target_critic, o2, g, a2)
+    y = jnp.clip(reward + gamma * (1.0 - done) * q2, clip_lo, clip_hi)
+    y = jax.lax.stop_gradient(y)
+    td = q - y
+    return jnp.mean(td**2), {"critic_loss": jnp.mean(td**2), "q_mean": jnp.mean(q)}
+
+
+def bc_loss(actor_params, nets: Nets, norm: Normalizer, expert: Transition,
+            mask: jax.Array | None = None):
+    """Goal-conditioned BC: ``E ||pi(s, g) - a||^2`` over (optionally masked) expert rows."""
+    o, g = norm(expert.obs, expert.goal, nets.norm_clip)
+    err = jnp.sum((nets.actor(actor_params, o, g) - expert.action) ** 2, axis=-1)
+    if mask is None:
+        return jnp.mean(err)
+    return jnp.sum(mask * err) / jnp.maximum(mask.sum(), 1.0)
+
+
+def actor_loss(actor_params, critic_params, nets: Nets, norm: Normalizer, batch: Transition,
+               expert: Transition | None, beta: jax.Array, q_filter: bool, action_l2: float,
+               use_q: bool = True):
+    """``-Q(s, pi(s, g)) + action_l2 * |pi|^2 + beta * BC`` (BC optionally Q-filtered)."""
+    info = {}
+    loss = jnp.zeros(())
+    if use_q:
+        o, g = norm(batch.obs, batch.goal, nets.norm_clip)
+        pi = nets.actor(actor_params, o, g)
+        q_pi = nets.critic(critic_params, o, g, pi)
+        loss = -jnp.mean(q_pi) + action_l2 * jnp.mean(pi**2)
+        info["actor_q_loss"] = -jnp.mean(q_pi)
+    if expert is not None:
+        mask = None
+        if q_filter:
+            oe, ge = norm(expert.obs, expert.goal, nets.norm_clip)
+            pe = nets.actor(actor_params, oe, ge)
+            q_exp = nets.critic(critic_params, oe, ge, expert.action)
+            q_pol = nets.critic(critic_params, oe, ge, pe)
+            mask = jax.lax.stop_gradient((q_exp > q_pol).astype(jnp.float32))
+            info["q_filter_frac"] = jnp.mean(mask)
+        bc = bc_loss(actor_params, nets, norm, expert, mask)
+        loss = loss + beta * bc
+        info["bc_loss"] = bc
+    info["actor_loss"] = loss
+    return loss, info

@@ -1,0 +1,85 @@
+"""Actor, critic and the running observation/goal normaliser."""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+    activation: Callable = nn.relu
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = self.activation(nn.Dense(h)(x))
+        return nn.Dense(self.out)(x)
+
+
+class Actor(nn.Module):
+    """Deterministic policy pi(s, g) in [-1, 1]^act_dim (inputs already normalised)."""
+
+    hidden: Sequence[int]
+    act_dim: int
+
+    @nn.compact
+    def __call__(self, obs, goal):
+        return jnp.tanh(MLP(self.hidden, self.act_dim)(jnp.concatenate([obs, goal], -1)))
+
+
+class Critic(nn.Module):
+    """Q(s, g, a) (inputs already normalised)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs, goal, action):
+        return MLP(self.hidden, 1)(jnp.concatenate([obs, goal, action], -1))[..., 0]
+
+
+@struct.dataclass
+class RunningStats:
+    """Running mean / variance (Chan et al. parallel update), float32."""
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+    @classmethod
+    def create(cls, dim: int) -> "RunningStats":
+        return cls(mean=jnp.zeros((dim,), jnp.float32), var=jnp.ones((dim,), jnp.float32),
+                   count=jnp.asarray(1e-4, jnp.float32))
+
+    def update(self, x: jax.Array, weight: jax.Array | None = None) -> "RunningStats":
+        """Fold in rows of ``x`` (``[..., dim]``); ``weight`` masks rows out."""
+        x = x.reshape(-1, x.shape[-1])
+        w = jnp.ones(x.shape[:1], jnp.float32) if weight is None else weight.reshape(-1).astype(jnp.float32)
+        n = jnp.maximum(w.sum(), 1e-8)
+        m = (w[:, None] * x).sum(0) / n
+        v = (w[:, None] * (x - m) ** 2).sum(0) / n
+        tot = self.count + n
+        delta = m - self.mean
+        mean = self.mean + delta * n / tot
+        var = (self.var * self.count + v * n + delta**2 * self.count * n / tot) / tot
+        return RunningStats(mean=mean, var=var, count=tot)
+
+    def normalize(self, x: jax.Array, clip: float) -> jax.Array:
+        return jnp.clip((x - self.mean) / jnp.sqrt(jnp.maximum(self.var, 1e-4)), -clip, clip)
+
+
+@struct.dataclass
+class Normalizer:
+    obs: RunningStats
+    goal: RunningStats
+
+    @classmethod
+    def create(cls, obs_dim: int, goal_dim: int) -> "Normalizer":
+        return cls(obs=RunningStats.create(obs_dim), goal=RunningStats.create(goal_dim))
+
+    def __call__(self, obs, goal, clip: float):
+        return self.obs.normalize(obs, clip), self.goal.normalize(goal, clip)

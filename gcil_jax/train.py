@@ -1,0 +1,196 @@
+"""The fused training program: one jitted, scanned chunk, vmapped over seeds.
+
+``make_train(cfg, env, demos)`` returns :class:`TrainFns` whose functions are pure over a
+:class:`Learner` pytree that holds *everything* a run needs to continue (parameters,
+targets, optimiser states, normaliser, replay and expert buffers, RNG, counters).  A chunk
+is ``cycles_per_chunk`` cycles; one cycle is
+
+    rollout n_envs episodes -> insert into the ring buffer -> update the normaliser
+    -> updates_per_cycle x [sample + relabel, critic step, actor step] -> polyak targets
+
+all inside one ``lax.scan``.  The leading axis of every Learner leaf is the seed.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs.base import GoalEnv
+from gcil_jax import buffer as rb
+from gcil_jax.config import Config
+from gcil_jax.demos import collect_episodes
+from gcil_jax.losses import Nets, actor_loss, critic_loss
+from gcil_jax.networks import Actor, Critic, Normalizer
+
+TRACE_COUNT = {"chunk": 0}  # incremented at trace time; tests use it to catch recompiles
+
+
+@struct.dataclass
+class Learner:
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+    norm: Normalizer
+    buffer: rb.EpisodeBuffer
+    expert: rb.EpisodeBuffer
+    key: jax.Array
+    env_steps: jax.Array
+    updates: jax.Array
+    rollouts: jax.Array
+
+
+class TrainFns(NamedTuple):
+    init: Callable[[jax.Array], Learner]  # seeds (S,) int -> Learner with leading axis S
+    chunk: Callable[[Learner], tuple[Learner, dict]]
+    evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
+    policy: Callable  # (single-seed learner, obs, goal) -> action (deterministic)
+    nets: Nets
+
+
+def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
+    cap = cfg.buffer_episodes or max(1, 1_000_000 // env.horizon)
+    return max(cap, cfg.n_envs)
+
+
+def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns:
+    """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted)."""
+    cfg.validate()
+    actor_mod = Actor(hidden=cfg.hidden, act_dim=env.act_dim)
+    critic_mod = Critic(hidden=cfg.hidden)
+    nets = Nets(actor=lambda p, o, g: actor_mod.apply({"params": p}, o, g),
+                critic=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
+                norm_clip=cfg.norm_clip)
+    actor_tx = optax.adam(cfg.actor_lr)
+    critic_tx = optax.adam(cfg.critic_lr)
+    gamma = env.gamma if cfg.gamma is None else cfg.gamma
+    w_task = 1.0
+    clip_lo, clip_hi = 0.0, w_task  # rewards are 1[success] in [0, w_task]
+    use_env, use_demos = cfg.uses_env, cfg.uses_demos
+    if use_demos and demos is None:
+        raise ValueError(f"algo {cfg.algo!r} needs demonstrations")
+    expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
+    capacity = buffer_capacity(cfg, env) if use_env else 1
+    od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
+
+    def act(learner, obs, goal):
+        o, g = learner.norm(obs, goal, cfg.norm_clip)
+        return nets.actor(learner.actor, o, g)
+
+    def explore(learner, obs, goal, key):
+        k1, k2, k3 = jax.random.split(key, 3)
+        a = act(learner, obs, goal)
+        a = jnp.clip(a + cfg.noise_eps * jax.random.normal(k1, a.shape), -1.0, 1.0)
+        rand = jax.random.uniform(k2, a.shape, minval=-1.0, maxval=1.0)
+        return jnp.where((jax.random.uniform(k3, a.shape[:1]) < cfg.random_eps)[:, None], rand, a)
+
+    # ---------------------------------------------------------------- init (one seed)
+    def init_one(seed):
+        key = jax.random.PRNGKey(seed)
+        key, ka, kc = jax.random.split(key, 3)
+        o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
+        actor = actor_mod.init(ka, o, g)["params"]
+        critic = critic_mod.init(kc, o, g, a)["params"]
+        copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # own buffers: donation-safe
+        expert = rb.from_episodes(demos) if demos is not None else rb.init(1, T, od, gd, ad)
+        norm = Normalizer.create(od, gd)
+        if cfg.algo == "bc":  # no environment data: normalise with the demonstrations
+            valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]
+            norm = Normalizer(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))
+        return Learner(
+            actor=actor, critic=critic, target_actor=copy(actor), target_critic=copy(critic),
+            actor_opt=actor_tx.init(actor), critic_opt=critic_tx.init(critic),
+            norm=norm, buffer=rb.init(capacity, T, od, gd, ad), expert=expert, key=key,
+            env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
+            rollouts=jnp.zeros((), jnp.int32))
+
+    # ---------------------------------------------------------------- one update
+    def update(learner: Learner, key):
+        ka, ke = jax.random.split(key)
+        info = {}
+        batch = rb.sample(learner.buffer, ka, cfg.batch_size, cfg.relabel_p) if use_env else None
+        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if use_demos else None
+        beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
+        critic, critic_opt = learner.critic, learner.critic_opt
+        if use_env:
+            reward = w_task * env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
+            done = (reward > 0).astype(jnp.float32)
+            (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
+                critic, learner.target_actor, learner.target_critic, nets, learner.norm,
+                batch, reward, done, gamma, clip_lo, clip_hi)
+            upd, critic_opt = critic_tx.update(grads, critic_opt, critic)
+            critic = optax.apply_updates(critic, upd)
+            info.update(cinfo, reward_mean=jnp.mean(reward))
+        if cfg.algo == "bc":
+            beta = jnp.ones(())
+        (_, ainfo), grads = jax.value_and_grad(actor_loss, has_aux=True)(
+            learner.actor, critic, nets, learner.norm, batch, expert, beta, cfg.q_filter,
+            cfg.action_l2, use_q=use_env)
+        upd, actor_opt = actor_tx.update(grads, learner.actor_opt, learner.actor)
+        info.update(ainfo, bc_beta=beta if use_demos else jnp.zeros(()))
+        learner = learner.replace(actor=optax.apply_updates(learner.actor, upd), actor_opt=actor_opt,
+                                  critic=critic, critic_opt=critic_opt, updates=learner.updates + 1)
+        return learner, info
+
+    # ---------------------------------------------------------------- one cycle
+    def cycle(learner: Learner, _):
+        key, k_roll, k_upd = jax.random.split(learner.key, 3)
+        learner = learner.replace(key=key)
+        info = {}
+        if use_env:
+            eps, succ = collect_episodes(env, lambda o, g, k: explore(learner, o, g, k), k_roll, cfg.n_envs)
+            valid = jnp.arange(T + 1)[None, :] <= eps.length[:, None]
+            norm = Normalizer(obs=learner.norm.obs.update(eps.obs, valid),
+                              goal=learner.norm.goal.update(jnp.concatenate([eps.ag, eps.goal[:, None]], 1),
+                                                            jnp.concatenate([valid, valid[:, :1]], 1)))
+            learner = learner.replace(buffer=rb.add(learner.buffer, eps), norm=norm,
+                                      env_steps=learner.env_steps + cfg.n_envs * T,
+                                      rollouts=learner.rollouts + cfg.n_envs)
+            info["train_success"] = jnp.mean(succ.astype(jnp.float32))
+        learner, uinfo = jax.lax.scan(update, learner, jax.random.split(k_upd, cfg.updates_per_cycle))
+        info.update(jax.tree.map(jnp.mean, uinfo))
+        if use_env:
+            mix = lambda t, s: jax.tree.map(lambda a, b: cfg.polyak * a + (1 - cfg.polyak) * b, t, s)
+            learner = learner.replace(target_actor=mix(learner.target_actor, learner.actor),
+                                      target_critic=mix(learner.target_critic, learner.critic))
+        return learner, info
+
+    def chunk_one(learner: Learner):
+        learner, info = jax.lax.scan(cycle, learner, None, length=cfg.cycles_per_chunk)
+        return learner, jax.tree.map(jnp.mean, info)
+
+    def chunk(learner):
+        TRACE_COUNT["chunk"] += 1
+        return jax.vmap(chunk_one)(learner)
+
+    # ---------------------------------------------------------------- evaluation
+    goals = env.eval_goals()
+
+    def evaluate_one(learner: Learner, key):
+        def policy(o, g, k):
+            a = act(learner, o, g)
+            if cfg.eval_noise > 0:
+                a = jnp.clip(a + cfg.eval_noise * jax.random.normal(k, a.shape), -1.0, 1.0)
+            return a
+
+        _, succ = collect_episodes(env, policy, key, goals.shape[0], goals)
+        return jnp.mean(succ.astype(jnp.float32))
+
+    def evaluate(learner):
+        keys = jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
+        return jax.vmap(evaluate_one)(learner, keys)
+
+    return TrainFns(
+        init=jax.jit(jax.vmap(init_one)),
+        chunk=jax.jit(chunk, donate_argnums=0),
+        evaluate=jax.jit(evaluate),
+        policy=jax.jit(act),
+        nets=nets,
+    )
