@@ -53,6 +53,8 @@ class TrainFns(NamedTuple):
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
     policy: Callable  # (single-seed learner, obs, goal) -> action (deterministic)
     nets: Nets
+    chunk_one: Callable  # unjitted single-seed chunk (benchmarks)
+    update_one: Callable  # unjitted single-seed update (benchmarks, tests)
 
 
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
@@ -193,4 +195,6 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         evaluate=jax.jit(evaluate),
         policy=jax.jit(act),
         nets=nets,
+        chunk_one=chunk_one,
+        update_one=update,
     )

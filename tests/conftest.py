@@ -1,0 +1,34 @@
+import dataclasses
+
+import gcil_jax  # noqa: F401  (sets XLA_FLAGS before jax is imported)
+import pytest
+
+from gcil_jax.config import Config
+
+# Tiny networks and short schedules: the suite must stay fast on 2 CPU cores.
+TINY = Config(hidden=(32, 32), n_envs=2, updates_per_cycle=4, cycles_per_chunk=2, chunks_per_iter=2,
+              batch_size=32, expert_batch_size=16, buffer_episodes=40, n_demos=4, schedule="custom",
+              total_steps=2 * 2 * 2 * 2 * 300)  # two iterations
+
+
+@pytest.fixture(scope="session")
+def tiny_cfg():
+    return TINY
+
+
+@pytest.fixture(scope="session")
+def env():
+    import envs
+
+    return envs.make("four_rooms")
+
+
+@pytest.fixture(scope="session")
+def demos(env):
+    from gcil_jax import demos as dm
+
+    return dm.generate(env, 20, seed=0)
+
+
+def tiny(**kw) -> Config:
+    return dataclasses.replace(TINY, **kw)

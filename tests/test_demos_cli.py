@@ -1,0 +1,114 @@
+"""Demo files: round trip and validation errors; the CLI's one-line errors."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gcil_jax import demos as dm
+from gcil_jax.cli import main
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory, env, demos):
+    path = tmp_path_factory.mktemp("demos") / "good.npz"
+    dm.save(str(path), env, demos)
+    return path
+
+
+def test_round_trip(good, env, demos):
+    eps, has_actions = dm.load(str(good), env)
+    assert has_actions
+    for a, b in zip(eps, demos):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b))
+    # the demos reach their goals at their recorded lengths
+    ag = np.asarray(eps.ag)[np.arange(20), np.asarray(eps.length)]
+    assert np.asarray(env.is_success(ag, eps.goal)).all()
+
+
+def _rewrite(src, dst, **changes):
+    with np.load(src, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    for k, v in changes.items():
+        if v is None:
+            d.pop(k)
+        else:
+            d[k] = v
+    with open(dst, "wb") as f:
+        np.savez(f, **d)
+    return str(dst)
+
+
+@pytest.mark.parametrize("changes, match", [
+    (dict(states=None), "lacks key 'states'"),
+    (dict(env=np.asarray("block_pusher")), "is for env 'block_pusher'"),
+    (dict(version=np.asarray(7)), "version 7"),
+    (dict(states=np.zeros((20, 10, 2), np.float32)), "'states' has shape"),
+    (dict(goals=np.zeros((20, 3), np.float32)), "'goals' has shape"),
+    (dict(lengths=np.full(20, 0)), "'lengths' must lie in"),
+    (dict(lengths=np.full(20, 5.0)), "'lengths' must be 20 integers"),
+    (dict(actions=np.zeros((20, 300, 3), np.float32)), "'actions' has shape"),
+    (dict(states=np.full((20, 301, 2), np.nan, np.float32)), "NaN or inf"),
+    (dict(goals=np.zeros((20, 2), np.int64)), "must be floating point"),
+    (dict(actions=None), "no 'actions'"),
+])
+def test_validation_errors(good, tmp_path, env, changes, match):
+    bad = _rewrite(good, tmp_path / "bad.npz", **changes)
+    with pytest.raises(dm.DemoFileError, match=match):
+        dm.load(bad, env)
+
+
+def test_state_only_file_loads_when_actions_not_required(good, tmp_path, env):
+    path = _rewrite(good, tmp_path / "so.npz", actions=None)
+    eps, has_actions = dm.load(path, env, require_actions=False)
+    assert not has_actions and eps.obs.shape == (20, 301, 2)
+
+
+def test_unreadable_files(tmp_path, env):
+    with pytest.raises(dm.DemoFileError, match="does not exist"):
+        dm.load(str(tmp_path / "nope.npz"), env)
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    with pytest.raises(dm.DemoFileError, match="not a readable .npz"):
+        dm.load(str(junk), env)
+    pickled = tmp_path / "obj.npz"
+    with open(pickled, "wb") as f:
+        np.savez(f, states=np.array([{"a": 1}], dtype=object), goals=np.zeros(2), lengths=np.ones(1, int), env="four_rooms")
+    with pytest.raises(dm.DemoFileError):
+        dm.load(str(pickled), env)
+
+
+def test_cli_demos_writes_a_valid_file(tmp_path, env, capsys):
+    out = tmp_path / "d.npz"
+    assert main(["demos", "--env", "four_rooms", "--n", "5", "--out", str(out)]) == 0
+    assert "success 1.00" in capsys.readouterr().out
+    eps, _ = dm.load(str(out), env)
+    assert eps.obs.shape[0] == 5
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "gcil_jax.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    r = _cli("train", "--algo", "nope")
+    assert r.returncode == 2 and "invalid choice" in r.stderr and "Traceback" not in r.stderr
+    r = _cli("train", "--seeds", "0")
+    assert r.returncode == 2 and "must be >= 1" in r.stderr
+    junk = tmp_path / "junk.npz"
+    junk.write_text("x")
+    r = _cli("train", "--algo", "bc", "--demos", str(junk), "--out", str(tmp_path / "r"), "--no-progress")
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "not a readable .npz" in r.stderr
+    r = _cli("eval", str(tmp_path / "missing"))
+    assert r.returncode == 1 and "not a run directory" in r.stderr
+    r = _cli("train", "--resume", str(tmp_path / "missing"))
+    assert r.returncode == 1 and "no config.json" in r.stderr
+
+
+def test_help_explains_every_flag():
+    r = _cli("train", "--help")
+    assert r.returncode == 0
+    for flag in ("--env", "--algo", "--seeds", "--demos", "--total-steps", "--out", "--resume", "--schedule",
+                 "--q-filter", "--no-expert-relabel", "--eval-noise", "--tensorboard"):
+        assert flag in r.stdout

@@ -1,0 +1,96 @@
+"""The fused chunk: compiles once, seeds are independent, resume equals an uninterrupted run."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import tiny
+from gcil_jax import train as tr
+from gcil_jax.driver import TrainingError, run
+
+TIMING = {"wall_time", "env_steps_per_s", "updates_per_s", "eval_s"}
+
+
+def test_chunk_compiles_once_and_counts_steps(env, demos):
+    cfg = tiny(algo="bc_her", seeds=2)
+    fns = tr.make_train(cfg, env, demos)
+    L = fns.init(jnp.arange(2))
+    before = tr.TRACE_COUNT["chunk"]
+    for _ in range(3):
+        L, info = fns.chunk(L)
+    assert tr.TRACE_COUNT["chunk"] - before == 1
+    steps = 3 * cfg.cycles_per_chunk * cfg.n_envs * env.horizon
+    np.testing.assert_array_equal(np.asarray(L.env_steps), [steps, steps])
+    np.testing.assert_array_equal(np.asarray(L.updates), [3 * cfg.cycles_per_chunk * cfg.updates_per_cycle] * 2)
+    assert int(L.buffer.size[0]) == 3 * cfg.cycles_per_chunk * cfg.n_envs
+    assert set(info) >= {"critic_loss", "actor_loss", "bc_loss", "train_success"}
+    # the two seeds differ
+    assert not np.allclose(np.asarray(L.actor["MLP_0"]["Dense_0"]["kernel"][0]),
+                           np.asarray(L.actor["MLP_0"]["Dense_0"]["kernel"][1]))
+
+
+def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos):
+    multi = tr.make_train(tiny(algo="bc_her", seeds=3), env, demos)
+    single = tr.make_train(tiny(algo="bc_her", seeds=1, seed=2), env, demos)
+    Lm, Ls = multi.init(jnp.arange(3)), single.init(jnp.arange(2, 3))
+    for _ in range(2):
+        Lm, _ = multi.chunk(Lm)
+        Ls, _ = single.chunk(Ls)
+    for a, b in zip(jax.tree.leaves(Lm), jax.tree.leaves(Ls)):
+        np.testing.assert_allclose(np.asarray(a[2]), np.asarray(b[0]), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(multi.evaluate(Lm))[2], np.asarray(single.evaluate(Ls))[0])
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def test_resume_reproduces_an_uninterrupted_run(tmp_path):
+    cfg = tiny(algo="her", seeds=2)
+    full = run(cfg, str(tmp_path / "full"), progress=False, plot=False, log=lambda s: None)
+    assert full.status == "done" and len(full.rows) == 2
+    part = run(cfg, str(tmp_path / "part"), max_iters=1, progress=False, plot=False, log=lambda s: None)
+    assert part.status == "stopped" and len(part.rows) == 1
+    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
+    assert _strip(resumed.rows) == _strip(full.rows)
+    with open(tmp_path / "part" / "metrics.jsonl") as f:
+        assert len(f.readlines()) == 2
+    for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(resumed.learner)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # a non-finite loss stops the run and keeps the last good checkpoint
+    bad = tiny(algo="her", seeds=2, critic_lr=1e30, total_steps=3 * 2 * 2 * 2 * 300)
+    with pytest.raises(TrainingError, match="non-finite"):
+        run(bad, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
+    assert sorted(os.listdir(tmp_path / "part" / "checkpoints"))[-1] == "4"  # iteration 2 x 2 chunks
+
+
+def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "gcil_jax.cli", "train", "--algo", "her", "--hidden", "16,16",
+            "--n-envs", "2", "--updates-per-cycle", "2", "--cycles-per-chunk", "2", "--chunks-per-iter", "2",
+            "--batch-size", "16", "--total-steps", str(40 * 2400), "--out", str(out), "--no-progress"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    t0 = time.time()
+    while not (out / "metrics.jsonl").exists() and time.time() - t0 < 120:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    text, _ = p.communicate(timeout=120)
+    assert p.returncode == 130, text
+    assert "Traceback" not in text and "--resume" in text
+    with open(out / "metrics.jsonl") as f:
+        done = len(f.readlines())
+    assert 1 <= done < 40
+    r = subprocess.run([sys.executable, "-m", "gcil_jax.cli", "train", "--resume", str(out), "--no-progress",
+                        "--total-steps", str((done + 1) * 2400)], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = [json.loads(x) for x in open(out / "metrics.jsonl")]
+    assert [x["iteration"] for x in rows] == list(range(1, done + 2))
+    assert rows[-1]["env_steps"] == (done + 1) * 2400
