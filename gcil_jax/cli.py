@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | demos``."""
+"""Command line: ``gcil-jax train | eval | demos | plot``."""
 from __future__ import annotations
 
 import argparse
@@ -8,9 +8,12 @@ import os
 import sys
 import time
 
-from gcil_jax.config import ALGOS, SCHEDULES, Config, with_schedule
+from gcil_jax.config import ALGOS, DISC_INPUTS, REWARD_MIXES, SCHEDULES, Config, with_schedule
 
-_SCHEDULE_FIELDS = ("n_envs", "updates_per_cycle", "cycles_per_chunk", "chunks_per_iter")
+_SCHEDULE_FIELDS = ("n_envs", "updates_per_cycle", "disc_updates_per_cycle", "cycles_per_chunk", "chunks_per_iter")
+# the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
+SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
+              "fetch_stack_two": (0.1, 0.0)}
 
 
 def _positive_int(s: str) -> int:
@@ -61,7 +64,7 @@ def _env_names():
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), "
@@ -70,7 +73,8 @@ def parser() -> argparse.ArgumentParser:
     d = Config()
     t.add_argument("--env", choices=_env_names(), default=None, help=f"task (default {d.env})")
     t.add_argument("--algo", choices=ALGOS, default=None,
-                   help="her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
+                   help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
+                        "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
                         f"bc_her: DDPG+HER plus an annealed BC loss (default {d.algo})")
     t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program (default 1)")
     t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
@@ -97,6 +101,18 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
     t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
+    t.add_argument("--disc-input", choices=DISC_INPUTS, default=None,
+                   help=f"discriminator input: sg = (s,g), ssg = (s,s',g), sag = (s,a,g); sg and ssg need no expert actions (default {d.disc_input})")
+    t.add_argument("--reward-mix", choices=REWARD_MIXES, default=None,
+                   help="original: r = delta*log D (the authors' logged Four Rooms runs); "
+                        f"paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1) (default {d.reward_mix})")
+    t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
+    t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
+    t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
+    t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
+    t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
+    t.add_argument("--demo-eps", type=_prob, default=None, help="built-in demos from a sub-optimal expert: probability of a uniform random action")
+    t.add_argument("--demo-sigma", type=_nonneg, default=None, help="built-in demos from a sub-optimal expert: Gaussian action noise std")
     t.add_argument("--eval-noise", type=_nonneg, default=None, help="Gaussian action noise during evaluation (0.15 = the original protocol; default 0: deterministic)")
     t.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -111,7 +127,29 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
     m.add_argument("--state-only", action="store_true", help="omit the actions")
+    m.add_argument("--eps", type=_prob, default=None, help="sub-optimal expert: probability of a uniform random action")
+    m.add_argument("--sigma", type=_nonneg, default=None, help="sub-optimal expert: std of Gaussian noise added to the expert action")
+    m.add_argument("--suboptimal", action="store_true",
+                   help="use the paper's (eps, sigma) for the task: four_rooms (0.4, 1.5), block_pusher (0.5, 0.3), "
+                        "fetch_pick_and_place (0.4, 0.2), fetch_stack_two (0.1, 0)")
+
+    pl = sub.add_parser("plot", help="figures from a run directory")
+    pl.add_argument("what", choices=("coverage", "disc", "curve"),
+                    help="coverage: evaluation cells reached / not reached (Figure 2); disc: D(s, g) over the map "
+                         "for one goal (Figure 6); curve: coverage against env steps")
+    pl.add_argument("run_dir", metavar="RUN_DIR")
+    pl.add_argument("--goal", type=_point, default=None, help="goal x,y for the discriminator map (default: a far corner)")
+    pl.add_argument("--seed-index", type=int, default=0, help="which seed of the run to draw (default 0)")
+    pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/<what>.png)")
     return p
+
+
+def _point(s: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in s.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y, got {s!r}") from None
+    return (x, y)
 
 
 def _train_config(a: argparse.Namespace) -> Config:
@@ -127,6 +165,8 @@ def _train_config(a: argparse.Namespace) -> Config:
         over["expert_relabel"] = False
     if a.q_filter:
         over["q_filter"] = True
+    if a.disc_updates_per_cycle is not None and a.disc_updates_per_cycle < 0:
+        raise ValueError("--disc-updates-per-cycle must be >= 0")
     cfg = dataclasses.replace(base, **over)
     if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != SCHEDULES[cfg.schedule][k] for k in _SCHEDULE_FIELDS):
         cfg = dataclasses.replace(cfg, schedule="custom")
@@ -169,12 +209,27 @@ def cmd_demos(a) -> int:
     from gcil_jax import demos as dm
 
     env = envs.make(a.env)
-    eps = dm.generate(env, a.n, seed=a.seed)
+    e, sig = SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
+    e = a.eps if a.eps is not None else e
+    sig = a.sigma if a.sigma is not None else sig
+    eps = dm.generate(env, a.n, seed=a.seed, eps=e, sigma=sig)
     dm.save(a.out, env, eps, include_actions=not a.state_only)
     import numpy as np
 
     succ = np.asarray(env.is_success(eps.ag[np.arange(a.n), eps.length], eps.goal)).mean()
-    print(f"wrote {a.n} {a.env} demonstrations to {a.out} (mean length {float(np.mean(eps.length)):.1f}, success {succ:.2f})")
+    noise = f", eps {e}, sigma {sig}" if (e or sig) else ""
+    print(f"wrote {a.n} {a.env} demonstrations to {a.out} (mean length {float(np.mean(eps.length)):.1f}, "
+          f"success {succ:.2f}{noise})")
+    return 0
+
+
+def cmd_plot(a) -> int:
+    from gcil_jax import plots
+
+    out = a.out or os.path.join(a.run_dir, f"{a.what}_map.png" if a.what != "curve" else "coverage.png")
+    path = {"coverage": plots.plot_coverage_map, "disc": plots.plot_disc_map,
+            "curve": plots.plot_curve_from_run}[a.what](a.run_dir, out, goal=a.goal, seed_index=a.seed_index)
+    print(f"wrote {path}")
     return 0
 
 
@@ -184,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     from gcil_jax.driver import TrainingError
 
     try:
-        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos}[a.cmd](a)
+        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot}[a.cmd](a)
     except (ValueError, DemoFileError, TrainingError, FileNotFoundError) as e:
         print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
         return 1

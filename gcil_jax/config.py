@@ -12,14 +12,18 @@ import dataclasses
 import json
 from typing import Any
 
-ALGOS = ("her", "bc", "bc_her")
-ENV_ALGOS = ("her", "bc_her")  # algorithms that collect environment data
-DEMO_ALGOS = ("bc", "bc_her")  # algorithms that read demonstrations
+ALGOS = ("goalgail", "gail", "her", "bc", "bc_her")
+ENV_ALGOS = ("her", "bc_her", "gail", "goalgail")  # algorithms that collect environment data
+DEMO_ALGOS = ("bc", "bc_her", "gail", "goalgail")  # algorithms that read demonstrations
+DISC_ALGOS = ("gail", "goalgail")  # algorithms with a discriminator reward
+BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need expert actions)
+DISC_INPUTS = ("sg", "ssg", "sag")
+REWARD_MIXES = ("original", "paper")
 
 SCHEDULES: dict[str, dict[str, int]] = {
     # cycles_per_iter * n_envs * horizon = env steps per iteration (75k in Four Rooms)
-    "paper": dict(n_envs=1, updates_per_cycle=200, cycles_per_chunk=25, chunks_per_iter=10),
-    "fast": dict(n_envs=8, updates_per_cycle=100, cycles_per_chunk=5, chunks_per_iter=5),
+    "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25, chunks_per_iter=10),
+    "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5, chunks_per_iter=5),
 }
 
 
@@ -27,7 +31,7 @@ SCHEDULES: dict[str, dict[str, int]] = {
 class Config:
     # what to run
     env: str = "four_rooms"
-    algo: str = "her"
+    algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
     total_steps: int = 600_000  # env steps (gradient updates for algo=bc)
@@ -57,12 +61,24 @@ class Config:
     # demonstrations
     n_demos: int = 20
     demo_seed: int = 0  # built-in demos; independent of the training seeds
+    demo_eps: float = 0.0  # built-in demos from a sub-optimal expert: random-action prob
+    demo_sigma: float = 0.0  # ... and Gaussian action noise
     demos: str | None = None
     # BC
     bc_beta: float = 0.1
     bc_anneal: float = 0.9
     bc_anneal_every: int = 250  # rollouts
     q_filter: bool = False
+    # discriminator (gail, goalgail)
+    disc_input: str = "ssg"  # (s, s', g) as in the authors' code: state-only
+    disc_hidden: tuple[int, ...] = (256, 256)
+    disc_lr: float = 1e-3
+    disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
+    disc_batch_size: int = 256  # agent and expert samples each
+    gp_weight: float = 10.0  # 0 switches the gradient penalty off
+    reward_mix: str = "original"  # original: delta*log D (w_task=0); paper: (1-delta)*1[success] + delta*log D
+    delta: float = 0.1
+    delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)
     # evaluation
     eval_noise: float = 0.0
 
@@ -80,6 +96,15 @@ class Config:
     def uses_demos(self) -> bool:
         return self.algo in DEMO_ALGOS
 
+    @property
+    def uses_disc(self) -> bool:
+        return self.algo in DISC_ALGOS
+
+    @property
+    def needs_actions(self) -> bool:
+        """Whether expert actions are read anywhere (BC losses, or an (s,a,g) discriminator)."""
+        return self.algo in BC_ALGOS or (self.uses_disc and self.disc_input == "sag")
+
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
 
@@ -90,8 +115,9 @@ class Config:
         if unknown:
             raise ValueError(f"unknown config keys: {', '.join(sorted(unknown))}")
         d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
+        for k in ("hidden", "disc_hidden"):
+            if k in d:
+                d[k] = tuple(d[k])
         return cls(**d)
 
     def validate(self) -> "Config":
@@ -110,7 +136,13 @@ class Config:
         for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
-        if any(h < 1 for h in self.hidden):
+        if self.disc_input not in DISC_INPUTS:
+            raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
+        if self.reward_mix not in REWARD_MIXES:
+            raise ValueError(f"unknown reward-mix {self.reward_mix!r}; choose from {', '.join(REWARD_MIXES)}")
+        if self.disc_updates_per_cycle < 0 or self.disc_batch_size < 1:
+            raise ValueError("disc-updates-per-cycle must be >= 0 and disc-batch-size >= 1")
+        if any(h < 1 for h in self.hidden) or any(h < 1 for h in self.disc_hidden):
             raise ValueError("hidden layer sizes must be >= 1")
         return self
 

@@ -80,7 +80,7 @@ def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True)
         np.savez(f, **arrays)
 
 
-def load(path: str, env: GoalEnv, require_actions: bool = True) -> tuple[Episodes, bool]:
+def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "this method") -> tuple[Episodes, bool]:
     """Read and validate a demo file for ``env``; returns (episodes, has_actions)."""
     if not os.path.isfile(path):
         raise DemoFileError(f"demo file {path!r} does not exist")
@@ -119,7 +119,8 @@ def load(path: str, env: GoalEnv, require_actions: bool = True) -> tuple[Episode
             raise DemoFileError(f"demo key 'actions' has shape {actions.shape}, expected ({n}, {T}, {env.act_dim})")
         arrays["actions"] = actions
     elif require_actions:
-        raise DemoFileError(f"demo file {path!r} has no 'actions' (state-only), but this method needs expert actions")
+        raise DemoFileError(f"demo file {path!r} has no 'actions' (state-only), but {what} needs expert actions; "
+                            "state-only demos train goalgail/gail with --disc-input sg or ssg")
     else:
         actions = np.zeros((n, T, env.act_dim), np.float32)
     for k, v in arrays.items():

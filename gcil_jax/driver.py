@@ -53,9 +53,10 @@ def load_demos(cfg: Config, env):
     if not cfg.uses_demos:
         return None
     if cfg.demos:
-        eps, _ = dm.load(cfg.demos, env, require_actions=True)
+        eps, _ = dm.load(cfg.demos, env, require_actions=cfg.needs_actions,
+                         what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else ""))
         return eps
-    return dm.generate(env, cfg.n_demos, seed=cfg.demo_seed)
+    return dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
 
 
 def build(cfg: Config):
@@ -269,21 +270,28 @@ class _progress:
             self.p.stop()
 
 
-def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
-    """Restore a run's latest checkpoint and evaluate coverage per seed."""
+def restore_run(run_dir: str, **overrides):
+    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
     cfg_path = os.path.join(run_dir, "config.json")
     if not os.path.exists(cfg_path):
         raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
     with open(cfg_path) as f:
         cfg = Config.from_dict(json.load(f))
-    if eval_noise is not None:
-        cfg = dataclasses.replace(cfg, eval_noise=eval_noise)
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     env, demos, fns = build(cfg)
     mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
-    if ckpt.latest_step(mgr) is None:
-        raise TrainingError(f"{run_dir!r} holds no checkpoint")
-    learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)))
-    mgr.close()
+    try:
+        if ckpt.latest_step(mgr) is None:
+            raise TrainingError(f"{run_dir!r} holds no checkpoint")
+        learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)))
+    finally:
+        mgr.close()
+    return cfg, env, fns, learner, meta
+
+
+def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
+    """Restore a run's latest checkpoint and evaluate coverage per seed."""
+    cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
     cov = np.asarray(fns.evaluate(learner))
     return {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0]),
             "coverage": float(cov.mean()),

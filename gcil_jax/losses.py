@@ -75,3 +75,34 @@ def actor_loss(actor_params, critic_params, nets: Nets, norm: Normalizer, batch:
         info["bc_loss"] = bc
     info["actor_loss"] = loss
     return loss, info
+
+
+def disc_loss(disc_params, disc_apply, agent_x: jax.Array, expert_x: jax.Array, key: jax.Array,
+              gp_weight: float):
+    """GAN cross-entropy with expert = real, plus ``gp_weight * (||grad D(x_hat)|| - 1)^2``
+    on random interpolates between expert and agent inputs (WGAN-GP style)."""
+    d_agent = disc_apply(disc_params, agent_x)
+    d_exp = disc_apply(disc_params, expert_x)
+    ce = jnp.mean(jax.nn.softplus(-d_exp)) + jnp.mean(jax.nn.softplus(d_agent))
+    info = {"disc_loss": ce, "disc_expert_acc": jnp.mean(d_exp > 0), "disc_agent_acc": jnp.mean(d_agent < 0)}
+    loss = ce
+    if gp_weight > 0:
+        gp = gradient_penalty(disc_params, disc_apply, agent_x, expert_x, key)
+        loss = loss + gp_weight * gp
+        info["disc_gp"] = gp
+    return loss, info
+
+
+def gradient_penalty(disc_params, disc_apply, agent_x, expert_x, key):
+    """``E (||grad_x D(x_hat)|| - 1)^2`` at ``x_hat = u * expert + (1 - u) * agent``."""
+    n = min(agent_x.shape[0], expert_x.shape[0])
+    u = jax.random.uniform(key, (n, 1))
+    x_hat = u * expert_x[:n] + (1.0 - u) * agent_x[:n]
+    grads = jax.vmap(jax.grad(lambda x: disc_apply(disc_params, x)))(x_hat)
+    norm = jnp.sqrt(jnp.sum(grads**2, axis=-1) + 1e-12)
+    return jnp.mean((norm - 1.0) ** 2)
+
+
+def gail_reward(disc_params, disc_apply, x: jax.Array) -> jax.Array:
+    """``log(sigmoid(D(x)) + 1e-8)``: high where the transition looks like the expert's."""
+    return jnp.log(jax.nn.sigmoid(disc_apply(disc_params, x)) + 1e-8)

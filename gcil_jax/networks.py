@@ -42,6 +42,29 @@ class Critic(nn.Module):
         return MLP(self.hidden, 1)(jnp.concatenate([obs, goal, action], -1))[..., 0]
 
 
+class Discriminator(nn.Module):
+    """Goal-conditioned discriminator logit D(x) on raw features x (tanh MLP, as in the
+    authors' code); expert = real."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, x):
+        return MLP(self.hidden, 1, activation=nn.tanh)(x)[..., 0]
+
+
+def disc_features(kind: str, obs, action, next_obs, goal):
+    """The discriminator's input for ``--disc-input``: (s,g), (s,s',g) or (s,a,g).  Only
+    the named fields are read, so the state-only variants never touch an action."""
+    if kind == "sg":
+        return jnp.concatenate([obs, goal], -1)
+    if kind == "ssg":
+        return jnp.concatenate([obs, next_obs, goal], -1)
+    if kind == "sag":
+        return jnp.concatenate([obs, action, goal], -1)
+    raise ValueError(f"unknown discriminator input {kind!r}; choose from sg, ssg, sag")
+
+
 @struct.dataclass
 class RunningStats:
     """Running mean / variance (Chan et al. parallel update), float32."""

@@ -28,3 +28,98 @@ def coverage_curve(rows: list[dict], path: str, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def _four_rooms_axes(ax):
+    from envs import four_rooms as fr
+
+    wall = fr.WALLS.T.astype(float)  # rows = y
+    ax.imshow(np.where(wall > 0, 0.15, np.nan), cmap="gray", vmin=0, vmax=1, origin="lower",
+              extent=(-20.5, 4.5, -20.5, 4.5), interpolation="nearest")
+    ax.plot(*fr.START, marker="*", color="gold", ms=14, mec="k")
+    ax.set_xlim(-20.5, 4.5)
+    ax.set_ylim(-20.5, 4.5)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _require_four_rooms(cfg):
+    if cfg.env != "four_rooms":
+        raise ValueError(f"map plots are drawn for four_rooms only, this run is {cfg.env!r}")
+
+
+def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, **_) -> str:
+    """Each evaluation cell coloured by whether the policy reaches it (paper Figure 2)."""
+    from gcil_jax.driver import restore_run
+
+    cfg, env, fns, learner, meta = restore_run(run_dir)
+    _require_four_rooms(cfg)
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
+    reached = np.asarray(fns.evaluate_goals(learner))[seed_index]
+    goals = np.asarray(env.eval_goals())
+    fig, ax = plt.subplots(figsize=(5, 5))
+    _four_rooms_axes(ax)
+    ax.scatter(goals[reached, 0], goals[reached, 1], s=22, marker="s", color="tab:green", label="reached")
+    ax.scatter(goals[~reached, 0], goals[~reached, 1], s=22, marker="s", color="tab:red", label="not reached")
+    ax.set_title(f"{cfg.algo}, seed {cfg.seed + seed_index}, {int(np.asarray(learner.env_steps)[seed_index]):,} steps: "
+                 f"coverage {reached.mean():.2f}", fontsize=9)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -> str:
+    """``sigmoid(D(s, ., g))`` over the Four Rooms map for one goal (paper Figure 6).  For
+    (s,s',g) and (s,a,g) inputs, D is averaged over eight 0.2-long moves from s."""
+    import jax
+    import jax.numpy as jnp
+
+    from gcil_jax.driver import restore_run
+
+    cfg, env, fns, learner, meta = restore_run(run_dir)
+    _require_four_rooms(cfg)
+    if not cfg.uses_disc:
+        raise ValueError(f"run {run_dir!r} ({cfg.algo}) has no discriminator; use a gail or goalgail run")
+    one = jax.tree.map(lambda x: x[seed_index], learner)
+    g = np.asarray(goal if goal is not None else (-17.0, -17.0), np.float32)
+    xs = np.linspace(-19.5, 3.5, 93, dtype=np.float32)
+    X, Y = np.meshgrid(xs, xs)
+    s = np.stack([X.ravel(), Y.ravel()], -1)
+    ang = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    acts = np.stack([np.cos(ang), np.sin(ang)], -1).astype(np.float32)
+    vals = []
+    for a in acts:
+        aa = np.broadcast_to(a, s.shape)
+        logit = fns.disc_logit(one, jnp.asarray(s), jnp.asarray(aa), jnp.asarray(s + 0.2 * aa),
+                               jnp.broadcast_to(jnp.asarray(g), s.shape))
+        vals.append(np.asarray(jax.nn.sigmoid(logit)))
+    v = np.mean(vals, 0).reshape(X.shape)
+    from envs import four_rooms as fr
+
+    v = np.where(np.asarray(fr.in_wall(jnp.asarray(s))).reshape(X.shape), np.nan, v)
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    im = ax.imshow(v, origin="lower", extent=(-19.5, 3.5, -19.5, 3.5), cmap="viridis")
+    _four_rooms_axes(ax)
+    ax.plot(*g, marker="X", color="red", ms=12, mec="w")
+    fig.colorbar(im, ax=ax, label="sigmoid D(s, ., g)")
+    ax.set_title(f"discriminator ({cfg.disc_input}) for goal ({g[0]:g}, {g[1]:g})", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_curve_from_run(run_dir: str, out: str, **_) -> str:
+    import json
+    import os
+
+    path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.exists(path):
+        raise ValueError(f"{run_dir!r} has no metrics.jsonl")
+    rows = [json.loads(x) for x in open(path) if x.strip()]
+    coverage_curve(rows, out)
+    return out

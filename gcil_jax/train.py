@@ -24,8 +24,8 @@ from envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.demos import collect_episodes
-from gcil_jax.losses import Nets, actor_loss, critic_loss
-from gcil_jax.networks import Actor, Critic, Normalizer
+from gcil_jax.losses import Nets, actor_loss, critic_loss, disc_loss, gail_reward
+from gcil_jax.networks import Actor, Critic, Discriminator, Normalizer, disc_features
 
 TRACE_COUNT = {"chunk": 0}  # incremented at trace time; tests use it to catch recompiles
 
@@ -38,6 +38,8 @@ class Learner:
     target_critic: Any
     actor_opt: Any
     critic_opt: Any
+    disc: Any
+    disc_opt: Any
     norm: Normalizer
     buffer: rb.EpisodeBuffer
     expert: rb.EpisodeBuffer
@@ -51,6 +53,8 @@ class TrainFns(NamedTuple):
     init: Callable[[jax.Array], Learner]  # seeds (S,) int -> Learner with leading axis S
     chunk: Callable[[Learner], tuple[Learner, dict]]
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
+    evaluate_goals: Callable[[Learner], jax.Array]  # -> (S, n_eval) reached?
+    disc_logit: Callable  # (single-seed learner, obs, action, next_obs, goal) -> D logit
     policy: Callable  # (single-seed learner, obs, goal) -> action (deterministic)
     nets: Nets
     chunk_one: Callable  # unjitted single-seed chunk (benchmarks)
@@ -72,13 +76,24 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
                 norm_clip=cfg.norm_clip)
     actor_tx = optax.adam(cfg.actor_lr)
     critic_tx = optax.adam(cfg.critic_lr)
+    disc_mod = Discriminator(hidden=cfg.disc_hidden)
+    disc_apply = lambda p, x: disc_mod.apply({"params": p}, x)
+    disc_tx = optax.adam(cfg.disc_lr)
     gamma = env.gamma if cfg.gamma is None else cfg.gamma
-    w_task = 1.0
-    clip_lo, clip_hi = 0.0, w_task  # rewards are 1[success] in [0, w_task]
-    use_env, use_demos = cfg.uses_env, cfg.uses_demos
+    use_env, use_demos, use_disc = cfg.uses_env, cfg.uses_demos, cfg.uses_disc
+    if use_disc:
+        # r = w_task * 1[success] + delta * log D;  log D >= log(1e-8)
+        w_task = (1.0 - cfg.delta) if cfg.reward_mix == "paper" else 0.0
+        clip_lo, clip_hi = cfg.delta * float(jnp.log(1e-8)) / (1.0 - gamma), w_task
+    else:
+        w_task = 1.0
+        clip_lo, clip_hi = 0.0, w_task  # rewards are 1[success] in [0, w_task]
     if use_demos and demos is None:
         raise ValueError(f"algo {cfg.algo!r} needs demonstrations")
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
+    agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
+    rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
+    feats = lambda b: disc_features(cfg.disc_input, b.obs, b.action, b.next_obs, b.goal)
     capacity = buffer_capacity(cfg, env) if use_env else 1
     od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
 
@@ -98,8 +113,10 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         key = jax.random.PRNGKey(seed)
         key, ka, kc = jax.random.split(key, 3)
         o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
+        key, kd = jax.random.split(key)
         actor = actor_mod.init(ka, o, g)["params"]
         critic = critic_mod.init(kc, o, g, a)["params"]
+        disc = disc_mod.init(kd, disc_features(cfg.disc_input, o, a, o, g))["params"]
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # own buffers: donation-safe
         expert = rb.from_episodes(demos) if demos is not None else rb.init(1, T, od, gd, ad)
         norm = Normalizer.create(od, gd)
@@ -109,7 +126,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return Learner(
             actor=actor, critic=critic, target_actor=copy(actor), target_critic=copy(critic),
             actor_opt=actor_tx.init(actor), critic_opt=critic_tx.init(critic),
-            norm=norm, buffer=rb.init(capacity, T, od, gd, ad), expert=expert, key=key,
+            disc=disc, disc_opt=disc_tx.init(disc), norm=norm, buffer=rb.init(capacity, T, od, gd, ad), expert=expert, key=key,
             env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
             rollouts=jnp.zeros((), jnp.int32))
 
@@ -117,13 +134,17 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     def update(learner: Learner, key):
         ka, ke = jax.random.split(key)
         info = {}
-        batch = rb.sample(learner.buffer, ka, cfg.batch_size, cfg.relabel_p) if use_env else None
-        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if use_demos else None
+        batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
+        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.algo in ("bc", "bc_her") else None
         beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
-            reward = w_task * env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
-            done = (reward > 0).astype(jnp.float32)
+            success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
+            reward = w_task * success
+            if use_disc:
+                delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
+                reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(batch))
+            done = success  # episodes terminate at success
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
                 batch, reward, done, gamma, clip_lo, clip_hi)
@@ -136,10 +157,22 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             learner.actor, critic, nets, learner.norm, batch, expert, beta, cfg.q_filter,
             cfg.action_l2, use_q=use_env)
         upd, actor_opt = actor_tx.update(grads, learner.actor_opt, learner.actor)
-        info.update(ainfo, bc_beta=beta if use_demos else jnp.zeros(()))
+        info.update(ainfo)
+        if cfg.algo in ("bc", "bc_her"):
+            info["bc_beta"] = beta
         learner = learner.replace(actor=optax.apply_updates(learner.actor, upd), actor_opt=actor_opt,
                                   critic=critic, critic_opt=critic_opt, updates=learner.updates + 1)
         return learner, info
+
+    # ---------------------------------------------------------------- one discriminator update
+    def disc_update(learner: Learner, key):
+        ka, ke, kg = jax.random.split(key, 3)
+        agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, agent_p)
+        expert = rb.sample(learner.expert, ke, cfg.disc_batch_size, expert_p)
+        (_, info), grads = jax.value_and_grad(disc_loss, has_aux=True)(
+            learner.disc, disc_apply, feats(agent), feats(expert), kg, cfg.gp_weight)
+        upd, disc_opt = disc_tx.update(grads, learner.disc_opt, learner.disc)
+        return learner.replace(disc=optax.apply_updates(learner.disc, upd), disc_opt=disc_opt), info
 
     # ---------------------------------------------------------------- one cycle
     def cycle(learner: Learner, _):
@@ -156,6 +189,10 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
                                       env_steps=learner.env_steps + cfg.n_envs * T,
                                       rollouts=learner.rollouts + cfg.n_envs)
             info["train_success"] = jnp.mean(succ.astype(jnp.float32))
+        if use_disc and cfg.disc_updates_per_cycle > 0:
+            k_upd, k_disc = jax.random.split(k_upd)
+            learner, dinfo = jax.lax.scan(disc_update, learner, jax.random.split(k_disc, cfg.disc_updates_per_cycle))
+            info.update(jax.tree.map(jnp.mean, dinfo))
         learner, uinfo = jax.lax.scan(update, learner, jax.random.split(k_upd, cfg.updates_per_cycle))
         info.update(jax.tree.map(jnp.mean, uinfo))
         if use_env:
@@ -183,16 +220,24 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             return a
 
         _, succ = collect_episodes(env, policy, key, goals.shape[0], goals)
-        return jnp.mean(succ.astype(jnp.float32))
+        return succ
 
-    def evaluate(learner):
+    def evaluate_goals(learner):
         keys = jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
         return jax.vmap(evaluate_one)(learner, keys)
+
+    def evaluate(learner):
+        return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
+
+    def disc_logit(learner, obs, action, next_obs, goal):
+        return disc_apply(learner.disc, disc_features(cfg.disc_input, obs, action, next_obs, goal))
 
     return TrainFns(
         init=jax.jit(jax.vmap(init_one)),
         chunk=jax.jit(chunk, donate_argnums=0),
         evaluate=jax.jit(evaluate),
+        evaluate_goals=jax.jit(evaluate_goals),
+        disc_logit=jax.jit(disc_logit),
         policy=jax.jit(act),
         nets=nets,
         chunk_one=chunk_one,

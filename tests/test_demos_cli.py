@@ -112,3 +112,25 @@ def test_help_explains_every_flag():
     for flag in ("--env", "--algo", "--seeds", "--demos", "--total-steps", "--out", "--resume", "--schedule",
                  "--q-filter", "--no-expert-relabel", "--eval-noise", "--tensorboard"):
         assert flag in r.stdout
+
+
+def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
+               "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",
+               "--n-demos", "3", "--total-steps", "2400", "--out", str(out), "--tensorboard", "--no-progress"])
+    assert rc == 0
+    for name in ("config.json", "metrics.csv", "metrics.jsonl", "coverage.png", "checkpoints"):
+        assert (out / name).exists(), name
+    assert any(p.name.startswith("events.out.tfevents") for p in (out / "tb").iterdir())
+    header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
+    for col in ("env_steps", "updates", "coverage", "coverage_seed0", "critic_loss", "bc_loss",
+                "wall_time", "env_steps_per_s", "updates_per_s"):
+        assert col in header
+    capsys.readouterr()
+    assert main(["eval", str(out)]) == 0
+    import json
+
+    res = json.loads(capsys.readouterr().out)
+    last = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
+    assert res["env_steps"] == 2400 and abs(res["coverage"] - last["coverage"]) < 1e-6
