@@ -5,11 +5,11 @@ from envs.four_rooms import FourRooms
 REGISTRY = {"four_rooms": FourRooms}
 
 
-def make(name: str) -> GoalEnv:
-    """Build a registered environment by name."""
+def make(name: str, **options) -> GoalEnv:
+    """Build a registered environment by name (``options`` go to its constructor)."""
     if name not in REGISTRY:
         raise ValueError(f"unknown env {name!r}; available: {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name]()
+    return REGISTRY[name](**options)
 
 
 __all__ = ["EnvState", "GoalEnv", "FourRooms", "REGISTRY", "make", "auto_reset_step"]

@@ -148,6 +148,11 @@ class FourRooms:
     act_dim: int = 2
     horizon: int = HORIZON
     success_dist: float = SUCCESS_DIST
+    walls: str = "refuse"  # "refuse": a move into a wall is not taken; "slide": keep its free axis
+
+    def __post_init__(self):
+        if self.walls not in ("refuse", "slide"):
+            raise ValueError(f"walls must be 'refuse' or 'slide', got {self.walls!r}")
 
     @property
     def gamma(self) -> float:
@@ -170,8 +175,13 @@ class FourRooms:
         return self.reset_to(key, self.sample_goal(key))
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        new = state.obs + STEP * jnp.clip(action, -1.0, 1.0)
+        d = STEP * jnp.clip(action, -1.0, 1.0)
+        new = state.obs + d
         obs = jnp.where(blocked(new), state.obs, new)
+        if self.walls == "slide":  # like a servo against a wall: the tangential part still moves
+            dx = state.obs + d * jnp.array([1.0, 0.0])
+            dy = state.obs + d * jnp.array([0.0, 1.0])
+            obs = jnp.where(blocked(new), jnp.where(blocked(dx), jnp.where(blocked(dy), state.obs, dy), dx), new)
         return state.replace(obs=obs, t=state.t + 1,
                              success=state.success | self.is_success(obs, state.goal))
 

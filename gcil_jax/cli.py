@@ -72,6 +72,9 @@ def parser() -> argparse.ArgumentParser:
         "into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
     d = Config()
     t.add_argument("--env", choices=_env_names(), default=None, help=f"task (default {d.env})")
+    t.add_argument("--walls", choices=("refuse", "slide"), default=None,
+                   help="four_rooms: refuse = a move into a wall is not taken (REFERENCE.md); slide = the free axis "
+                        f"of the move is kept, like the original's position servo against a wall (default {d.walls})")
     t.add_argument("--algo", choices=ALGOS, default=None,
                    help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
                         "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "

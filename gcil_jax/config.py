@@ -31,6 +31,7 @@ SCHEDULES: dict[str, dict[str, int]] = {
 class Config:
     # what to run
     env: str = "four_rooms"
+    walls: str = "refuse"  # four_rooms: "refuse" (REFERENCE.md) or "slide" along walls
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
@@ -86,7 +87,7 @@ class Config:
     def env_steps_per_cycle(self) -> int:
         from envs import make
 
-        return self.n_envs * make(self.env).horizon
+        return self.n_envs * make_env(self).horizon
 
     @property
     def uses_env(self) -> bool:
@@ -145,6 +146,12 @@ class Config:
         if any(h < 1 for h in self.hidden) or any(h < 1 for h in self.disc_hidden):
             raise ValueError("hidden layer sizes must be >= 1")
         return self
+
+
+def make_env(cfg: "Config"):
+    from envs import make
+
+    return make(cfg.env, walls=cfg.walls) if cfg.env == "four_rooms" else make(cfg.env)
 
 
 def with_schedule(cfg: Config, name: str) -> Config:

@@ -28,7 +28,7 @@ import envs
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
 from gcil_jax import demos as dm
-from gcil_jax.config import Config
+from gcil_jax.config import Config, make_env
 from gcil_jax.train import TrainFns, make_train
 
 
@@ -60,7 +60,7 @@ def load_demos(cfg: Config, env):
 
 
 def build(cfg: Config):
-    env = envs.make(cfg.env)
+    env = make_env(cfg)
     demos = load_demos(cfg, env)
     fns = make_train(cfg, env, demos)
     return env, demos, fns

@@ -59,6 +59,7 @@ class TrainFns(NamedTuple):
     nets: Nets
     chunk_one: Callable  # unjitted single-seed chunk (benchmarks)
     update_one: Callable  # unjitted single-seed update (benchmarks, tests)
+    reward: Callable  # (single-seed learner, batch) -> (reward, done)
 
 
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
@@ -130,6 +131,17 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
             rollouts=jnp.zeros((), jnp.int32))
 
+    # ---------------------------------------------------------------- rewards at sampling time
+    def reward_fn(learner: Learner, batch: rb.Transition):
+        """``w_task * 1[success] + delta * log D`` for the batch's (relabeled) goals, with the
+        current discriminator; ``done`` = success (episodes terminate there)."""
+        success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
+        reward = w_task * success
+        if use_disc:
+            delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
+            reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(batch))
+        return reward, success
+
     # ---------------------------------------------------------------- one update
     def update(learner: Learner, key):
         ka, ke = jax.random.split(key)
@@ -139,12 +151,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
-            success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
-            reward = w_task * success
-            if use_disc:
-                delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
-                reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(batch))
-            done = success  # episodes terminate at success
+            reward, done = reward_fn(learner, batch)
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
                 batch, reward, done, gamma, clip_lo, clip_hi)
@@ -242,4 +249,5 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         nets=nets,
         chunk_one=chunk_one,
         update_one=update,
+        reward=jax.jit(reward_fn),
     )

@@ -104,3 +104,14 @@ def test_expert_reaches_eval_goals(env):
     assert goals.shape == (488, 2)
     _, succ = jax.jit(lambda k: collect_episodes(env, noisy_expert(env), k, 488, goals))(jax.random.PRNGKey(0))
     assert float(succ.mean()) >= 0.99
+
+
+def test_slide_walls_keep_the_free_axis():
+    env = fr.FourRooms(walls="slide")
+    s = env.reset_to(None, jnp.zeros(2)).replace(obs=jnp.array([-7.3, 0.0]))
+    s2 = env.step(s, jnp.array([-1.0, 1.0]))  # into the wall on x, free on y
+    np.testing.assert_allclose(s2.obs, [-7.3, 0.2], atol=1e-6)
+    s3 = env.step(s.replace(obs=jnp.array([3.3, 3.3])), jnp.array([1.0, 1.0]))  # corner: stays
+    np.testing.assert_allclose(s3.obs, [3.3, 3.3])
+    refuse = fr.FourRooms()
+    np.testing.assert_allclose(refuse.step(s, jnp.array([-1.0, 1.0])).obs, [-7.3, 0.0])

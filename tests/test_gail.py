@@ -1,0 +1,143 @@
+"""goalGAIL: the discriminator, its gradient penalty, input variants, rewards, state-only
+demos and the sub-optimal expert."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from conftest import tiny
+from gcil_jax import buffer as rb
+from gcil_jax import demos as dm
+from gcil_jax.driver import run
+from gcil_jax.losses import disc_loss, gradient_penalty
+from gcil_jax.networks import Discriminator, disc_features
+from gcil_jax.train import make_train
+
+
+def _disc(dim, key=0):
+    mod = Discriminator(hidden=(32, 32))
+    params = mod.init(jax.random.PRNGKey(key), jnp.zeros((1, dim)))["params"]
+    return params, lambda p, x: mod.apply({"params": p}, x)
+
+
+def test_discriminator_separates_expert_from_agent():
+    rng = np.random.default_rng(0)
+    expert = jnp.asarray(rng.normal(0.7, 0.5, size=(256, 6)), jnp.float32)
+    agent = jnp.asarray(rng.normal(-0.7, 0.5, size=(256, 6)), jnp.float32)
+    params, apply = _disc(6)
+    tx = optax.adam(1e-3)
+    opt = tx.init(params)
+
+    @jax.jit
+    def step(p, o, k):
+        (_, info), g = jax.value_and_grad(disc_loss, has_aux=True)(p, apply, agent, expert, k, 10.0)
+        u, o = tx.update(g, o, p)
+        return optax.apply_updates(p, u), o, info
+
+    for i in range(200):
+        params, opt, info = step(params, opt, jax.random.PRNGKey(i))
+    assert float(info["disc_expert_acc"]) > 0.95 and float(info["disc_agent_acc"]) > 0.95
+    # expert = real: D is high on expert data
+    assert float(jnp.mean(apply(params, expert))) > 0 > float(jnp.mean(apply(params, agent)))
+
+
+def test_gradient_penalty_matches_finite_differences():
+    params, apply = _disc(5, key=3)
+    rng = np.random.default_rng(1)
+    agent = jnp.asarray(rng.normal(size=(8, 5)), jnp.float32)
+    expert = jnp.asarray(rng.normal(size=(8, 5)), jnp.float32)
+    key = jax.random.PRNGKey(4)
+    gp = float(gradient_penalty(params, apply, agent, expert, key))
+    u = np.asarray(jax.random.uniform(key, (8, 1)))
+    x_hat = (u * np.asarray(expert) + (1 - u) * np.asarray(agent)).astype(np.float64)
+    f = lambda x: np.asarray(apply(params, jnp.asarray(x, jnp.float32)), np.float64)
+    h = 1e-2
+    grads = np.zeros_like(x_hat)
+    for j in range(5):
+        e = np.zeros(5)
+        e[j] = h
+        grads[:, j] = (f(x_hat + e) - f(x_hat - e)) / (2 * h)
+    oracle = np.mean((np.linalg.norm(grads, axis=-1) - 1.0) ** 2)
+    assert gp == pytest.approx(oracle, rel=2e-3, abs=1e-5)
+    # switchable: gp_weight 0 leaves only the cross-entropy
+    l0, i0 = disc_loss(params, apply, agent, expert, key, 0.0)
+    l1, _ = disc_loss(params, apply, agent, expert, key, 10.0)
+    assert float(l0) == pytest.approx(float(i0["disc_loss"]))
+    assert float(l1) == pytest.approx(float(l0) + 10 * gp, rel=1e-4)
+
+
+@pytest.mark.parametrize("kind, reads", [("sg", {"obs", "goal"}), ("ssg", {"obs", "next_obs", "goal"}),
+                                         ("sag", {"obs", "action", "goal"})])
+def test_each_input_variant_reads_exactly_its_fields(kind, reads):
+    rng = np.random.default_rng(2)
+    args = {k: jnp.asarray(rng.normal(size=(4, 2)), jnp.float32) for k in ("obs", "action", "next_obs", "goal")}
+    x = disc_features(kind, **args)
+    assert x.shape == (4, 2 * len(reads))
+    params, apply = _disc(x.shape[-1])
+    for name in args:
+        g = jax.grad(lambda v: apply(params, disc_features(kind, **{**args, name: v})).sum())(args[name])
+        assert bool(jnp.any(g != 0)) == (name in reads), (kind, name)
+
+
+def _state_only_file(tmp_path, env, demos, garbage_actions=None):
+    path = str(tmp_path / ("so.npz" if garbage_actions is None else "ga.npz"))
+    eps = demos if garbage_actions is None else demos._replace(actions=jnp.full_like(demos.actions, garbage_actions))
+    dm.save(path, env, eps, include_actions=garbage_actions is not None)
+    return path
+
+
+def test_reward_uses_the_relabeled_goal(env, demos):
+    for algo in ("her", "goalgail"):
+        cfg = tiny(algo=algo, reward_mix="paper")
+        fns = make_train(cfg, env, demos)
+        L = fns.init(jnp.arange(1))
+        L, _ = fns.chunk(L)
+        one = jax.tree.map(lambda x: x[0], L)
+        batch = rb.sample(one.buffer, jax.random.PRNGKey(0), 256, 1.0)
+        r, done = fns.reward(one, batch)
+        far = batch._replace(goal=batch.goal + jnp.array([-10.0, -10.0]))
+        r2, done2 = fns.reward(one, far)
+        assert float(done.mean()) > 0.2 and float(done2.mean()) == 0.0
+        assert not np.allclose(np.asarray(r), np.asarray(r2))
+        if algo == "goalgail":  # the discriminator term changes with the goal too
+            nd = np.asarray(done) == 0
+            assert not np.allclose(np.asarray(r)[nd], np.asarray(r2)[nd])
+            assert float(r2.max()) <= 0.0  # log D <= 0 and no success
+
+
+def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos):
+    so = _state_only_file(tmp_path, env, demos)
+    ga = _state_only_file(tmp_path, env, demos, garbage_actions=1e6)
+    quiet = dict(progress=False, plot=False, log=lambda s: None)
+    cfg = tiny(algo="goalgail", disc_input="ssg", disc_updates_per_cycle=2, demos=so,
+               total_steps=2 * 2 * 2 * 300)
+    a = run(cfg, str(tmp_path / "a"), **quiet)
+    assert a.status == "done" and np.isfinite(a.rows[-1]["disc_loss"])
+    # the same run with absurd expert actions in the file is bit-identical: no action is read
+    b = run(tiny(algo="goalgail", disc_input="ssg", disc_updates_per_cycle=2, demos=ga,
+                 total_steps=2 * 2 * 2 * 300), str(tmp_path / "b"), **quiet)
+    for x, y in zip(jax.tree.leaves((a.learner.actor, a.learner.disc, a.learner.critic)),
+                    jax.tree.leaves((b.learner.actor, b.learner.disc, b.learner.critic))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for algo, kind in (("bc", "ssg"), ("bc_her", "ssg"), ("goalgail", "sag")):
+        with pytest.raises(dm.DemoFileError, match="needs expert actions"):
+            run(tiny(algo=algo, disc_input=kind, demos=so), str(tmp_path / "c"), **quiet)
+
+
+def test_noisy_expert_matches_eps_and_sigma(env):
+    rng = np.random.default_rng(0)
+    n = 20000
+    obs = jnp.asarray(rng.uniform(-5, 3, size=(n, 2)).astype(np.float32))
+    obs = obs.at[:, 0].set(jnp.clip(obs[:, 0], -7, 3)).at[:, 1].set(jnp.clip(obs[:, 1], -7, 3))  # top-right room
+    goal = obs + jnp.asarray(rng.uniform(-0.04, 0.04, size=(n, 2)).astype(np.float32))  # small expert actions
+    clean = np.asarray(jax.vmap(env.expert_action)(obs, goal))
+    # eps: share of rows that are not the expert's action (sigma 0)
+    a = np.asarray(dm.noisy_expert(env, eps=0.4, sigma=0.0)(obs, goal, jax.random.PRNGKey(1)))
+    rand_rows = np.any(np.abs(a - clean) > 1e-6, axis=1)
+    assert abs(rand_rows.mean() - 0.4) < 0.015
+    assert np.abs(a[rand_rows]).max() <= 1.0 and abs(a[rand_rows].std() - 1 / np.sqrt(3)) < 0.02
+    # sigma: the noise added to the expert's action has that standard deviation
+    a = np.asarray(dm.noisy_expert(env, eps=0.0, sigma=0.3)(obs, goal, jax.random.PRNGKey(2)))
+    resid = a - clean
+    assert abs(resid.std() - 0.3) < 0.01 and abs(resid.mean()) < 0.01
