@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | demos | plot``."""
+"""Command line: ``gcil-jax train | eval | demos | plot | bench``."""
 from __future__ import annotations
 
 import argparse
@@ -64,7 +64,7 @@ def _env_names():
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), "
@@ -114,6 +114,8 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
     t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
     t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
+    t.add_argument("--disc-norm", action=argparse.BooleanOptionalAction, default=None,
+                   help="feed the discriminator normalised states and goals (the authors' saw raw inputs)")
     t.add_argument("--demo-eps", type=_prob, default=None, help="built-in demos from a sub-optimal expert: probability of a uniform random action")
     t.add_argument("--demo-sigma", type=_nonneg, default=None, help="built-in demos from a sub-optimal expert: Gaussian action noise std")
     t.add_argument("--eval-noise", type=_nonneg, default=None, help="Gaussian action noise during evaluation (0.15 = the original protocol; default 0: deterministic)")
@@ -135,6 +137,15 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--suboptimal", action="store_true",
                    help="use the paper's (eps, sigma) for the task: four_rooms (0.4, 1.5), block_pusher (0.5, 0.3), "
                         "fetch_pick_and_place (0.4, 0.2), fetch_stack_two (0.1, 0)")
+
+    b = sub.add_parser("bench", help="throughput of the fused chunk (compile time, updates/s, env steps/s)")
+    b.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
+    b.add_argument("--algo", default="her,bc_her,goalgail", help="comma-separated methods (default her,bc_her,goalgail)")
+    b.add_argument("--seeds", default="1,5", help="comma-separated seed counts (default 1,5)")
+    b.add_argument("--schedule", choices=sorted(SCHEDULES), default="paper", help="schedule preset (default paper: batch 256 + 96 expert)")
+    b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
+    b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
+    b.add_argument("--out", default=None, help="also write the rows to this JSON file")
 
     pl = sub.add_parser("plot", help="figures from a run directory")
     pl.add_argument("what", choices=("coverage", "disc", "curve"),
@@ -226,6 +237,23 @@ def cmd_demos(a) -> int:
     return 0
 
 
+def cmd_bench(a) -> int:
+    from gcil_jax import bench
+
+    algos = [x for x in a.algo.split(",") if x]
+    bad = [x for x in algos if x not in ALGOS]
+    if bad:
+        raise ValueError(f"unknown algo {bad[0]!r}; choose from {', '.join(ALGOS)}")
+    try:
+        seeds = [int(x) for x in a.seeds.split(",")]
+    except ValueError:
+        raise ValueError(f"--seeds must be comma-separated integers, got {a.seeds!r}") from None
+    if not seeds or min(seeds) < 1:
+        raise ValueError("--seeds must be >= 1")
+    bench.main(a.env, algos, seeds, a.schedule, a.out, a.repeats, a.cycles)
+    return 0
+
+
 def cmd_plot(a) -> int:
     from gcil_jax import plots
 
@@ -242,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     from gcil_jax.driver import TrainingError
 
     try:
-        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot}[a.cmd](a)
+        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench}[a.cmd](a)
     except (ValueError, DemoFileError, TrainingError, FileNotFoundError) as e:
         print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
         return 1

@@ -76,6 +76,7 @@ class Config:
     disc_lr: float = 1e-3
     disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
     disc_batch_size: int = 256  # agent and expert samples each
+    disc_norm: bool = False  # feed D normalised states/goals (the authors' D saw raw inputs)
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
     reward_mix: str = "original"  # original: delta*log D (w_task=0); paper: (1-delta)*1[success] + delta*log D
     delta: float = 0.1

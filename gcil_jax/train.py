@@ -94,7 +94,13 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
     agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
     rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
-    feats = lambda b: disc_features(cfg.disc_input, b.obs, b.action, b.next_obs, b.goal)
+    def feats_of(norm: Normalizer, obs, action, next_obs, goal):
+        if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
+            obs, goal = norm(obs, goal, cfg.norm_clip)
+            next_obs, _ = norm(next_obs, goal, cfg.norm_clip)
+        return disc_features(cfg.disc_input, obs, action, next_obs, goal)
+
+    feats = lambda norm, b: feats_of(norm, b.obs, b.action, b.next_obs, b.goal)
     capacity = buffer_capacity(cfg, env) if use_env else 1
     od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
 
@@ -139,7 +145,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         reward = w_task * success
         if use_disc:
             delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
-            reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(batch))
+            reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(learner.norm, batch))
         return reward, success
 
     # ---------------------------------------------------------------- one update
@@ -177,7 +183,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, agent_p)
         expert = rb.sample(learner.expert, ke, cfg.disc_batch_size, expert_p)
         (_, info), grads = jax.value_and_grad(disc_loss, has_aux=True)(
-            learner.disc, disc_apply, feats(agent), feats(expert), kg, cfg.gp_weight)
+            learner.disc, disc_apply, feats(learner.norm, agent), feats(learner.norm, expert), kg, cfg.gp_weight)
         upd, disc_opt = disc_tx.update(grads, learner.disc_opt, learner.disc)
         return learner.replace(disc=optax.apply_updates(learner.disc, upd), disc_opt=disc_opt), info
 
@@ -237,7 +243,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
 
     def disc_logit(learner, obs, action, next_obs, goal):
-        return disc_apply(learner.disc, disc_features(cfg.disc_input, obs, action, next_obs, goal))
+        return disc_apply(learner.disc, feats_of(learner.norm, obs, action, next_obs, goal))
 
     return TrainFns(
         init=jax.jit(jax.vmap(init_one)),

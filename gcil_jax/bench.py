@@ -1,0 +1,83 @@
+"""Throughput of the fused chunk: compile time, updates/s and env-steps/s per seed count.
+
+Timings are medians of repeated chunk calls after a warm-up call.  Run with
+``gcil-jax bench``; figures go to stdout as a Markdown table and to a JSON file.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+
+from gcil_jax.config import Config, make_env, with_schedule
+from gcil_jax.demos import generate
+from gcil_jax.train import make_train
+
+
+def bench_one(cfg: Config, repeats: int = 3) -> dict:
+    env = make_env(cfg)
+    demos = generate(env, cfg.n_demos, seed=cfg.demo_seed) if cfg.uses_demos else None
+    fns = make_train(cfg, env, demos)
+    learner = fns.init(jnp.arange(cfg.seeds))
+    jax.block_until_ready(learner)
+    t0 = time.perf_counter()
+    compiled = fns.chunk.lower(learner).compile()
+    compile_s = time.perf_counter() - t0
+    learner, _ = compiled(learner)  # warm-up
+    jax.block_until_ready(learner)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        learner, info = compiled(learner)
+        jax.block_until_ready(info)
+        times.append(time.perf_counter() - t)
+    dt = statistics.median(times)
+    upd = cfg.cycles_per_chunk * cfg.updates_per_cycle * cfg.seeds
+    steps = cfg.cycles_per_chunk * (cfg.n_envs * env.horizon if cfg.uses_env else 0) * cfg.seeds
+    disc = cfg.cycles_per_chunk * cfg.disc_updates_per_cycle * cfg.seeds if cfg.uses_disc else 0
+    return {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "n_envs": cfg.n_envs,
+            "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
+            "updates_per_cycle": cfg.updates_per_cycle,
+            "disc_updates_per_cycle": cfg.disc_updates_per_cycle if cfg.uses_disc else 0,
+            "compile_s": round(compile_s, 2), "chunk_s": round(dt, 3),
+            "updates_per_s": round(upd / dt, 1), "disc_updates_per_s": round(disc / dt, 1),
+            "env_steps_per_s": round(steps / dt, 1)}
+
+
+def run_bench(cfg: Config, seeds: list[int], repeats: int = 3) -> list[dict]:
+    return [bench_one(dataclasses.replace(cfg, seeds=s), repeats) for s in seeds]
+
+
+def markdown(rows: list[dict]) -> str:
+    cols = ["algo", "seeds", "n_envs", "batch", "updates_per_cycle", "disc_updates_per_cycle", "compile_s",
+            "updates_per_s", "disc_updates_per_s", "env_steps_per_s"]
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def machine() -> str:
+    import os
+
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"
+
+
+def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str | None, repeats: int,
+         cycles: int) -> list[dict]:
+    rows = []
+    for algo in algos:
+        cfg = with_schedule(Config(env=env, algo=algo), schedule)
+        cfg = dataclasses.replace(cfg, cycles_per_chunk=cycles).validate()
+        rows += run_bench(cfg, seeds, repeats)
+        print(markdown(rows[-len(seeds):]), flush=True)
+    text = f"machine: {machine()}\nschedule: {schedule}, {cycles} cycles per timed chunk, median of {repeats}\n\n{markdown(rows)}"
+    print("\n" + text)
+    if out:
+        with open(out, "w") as f:
+            json.dump({"machine": machine(), "schedule": schedule, "rows": rows}, f, indent=2)
+    return rows
