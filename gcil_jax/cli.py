@@ -112,6 +112,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
     t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
+    t.add_argument("--disc-hidden", type=_hidden, default=None, help="hidden layer sizes of the discriminator (default: as --hidden)")
     t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
     t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
     t.add_argument("--disc-norm", action=argparse.BooleanOptionalAction, default=None,
@@ -179,6 +180,8 @@ def _train_config(a: argparse.Namespace) -> Config:
         over["expert_relabel"] = False
     if a.q_filter:
         over["q_filter"] = True
+    if a.hidden is not None and a.disc_hidden is None:
+        over["disc_hidden"] = a.hidden
     if a.disc_updates_per_cycle is not None and a.disc_updates_per_cycle < 0:
         raise ValueError("--disc-updates-per-cycle must be >= 0")
     cfg = dataclasses.replace(base, **over)

@@ -30,19 +30,26 @@ def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Ar
     keys = jax.random.split(k_reset, n)
     s0 = jax.vmap(env.reset)(keys) if goals is None else jax.vmap(env.reset_to)(keys, goals)
 
+    T = env.horizon
+
     def body(carry, k):
-        s = carry
+        s, first = carry
         a = policy(s.obs, s.goal, k)
         s2 = jax.vmap(env.step)(s, a)
-        return s2, (s2.obs, a)
+        hit = env.is_success(env.achieved_goal(s2.obs), s2.goal)  # transition t reached the goal
+        first = jnp.where((first == T) & hit, s.t, first)
+        return (s2, first), (s2.obs, a)
 
-    _, (obs, act) = jax.lax.scan(body, s0, jax.random.split(k_act, env.horizon))
+    # The first success index is tracked inside the scan: a reduction over the stacked
+    # trajectory next to its concatenation crashed XLA-CPU's compiler (jaxlib 0.9.2,
+    # fusion emitters off, batch of 4).
+    init = (s0, jnp.full((n,), T, jnp.int32))
+    (_, first), (obs, act) = jax.lax.scan(body, init, jax.random.split(k_act, T))
     obs = jnp.concatenate([s0.obs[None], obs], 0).swapaxes(0, 1)  # (n, T+1, od)
     act = act.swapaxes(0, 1)
     ag = env.achieved_goal(obs)
-    succ = env.is_success(ag[:, 1:], s0.goal[:, None])  # (n, T): transition t reached goal
-    any_succ = succ.any(axis=1)
-    length = jnp.where(any_succ, jnp.argmax(succ, axis=1) + 1, env.horizon).astype(jnp.int32)
+    any_succ = first < T
+    length = jnp.where(any_succ, first + 1, T).astype(jnp.int32)
     return Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length), any_succ
 
 

@@ -134,3 +134,45 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     last = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
     assert res["env_steps"] == 2400 and abs(res["coverage"] - last["coverage"]) < 1e-6
+
+
+def test_cli_suboptimal_demos_and_plots(tmp_path, capsys):
+    out = tmp_path / "noisy.npz"
+    assert main(["demos", "--n", "4", "--out", str(out), "--suboptimal", "--state-only"]) == 0
+    assert "eps 0.4, sigma 1.5" in capsys.readouterr().out
+    with np.load(out, allow_pickle=False) as z:
+        assert "actions" not in z.files
+    run_dir = tmp_path / "run"
+    assert main(["train", "--algo", "goalgail", "--demos", str(out), "--hidden", "16,16", "--n-envs", "2",
+                 "--updates-per-cycle", "2", "--disc-updates-per-cycle", "2", "--cycles-per-chunk", "1",
+                 "--chunks-per-iter", "1", "--total-steps", "600", "--out", str(run_dir), "--no-progress"]) == 0
+    for what in ("coverage", "disc", "curve"):
+        capsys.readouterr()
+        assert main(["plot", what, str(run_dir)]) == 0
+        png = capsys.readouterr().out.split("wrote ")[-1].strip()
+        with open(png, "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert main(["plot", "disc", str(run_dir), "--seed-index", "0", "--goal", "1,1"]) == 0
+
+
+def test_cli_bench_prints_a_table(capsys):
+    from gcil_jax import bench
+    from gcil_jax.config import Config
+
+    rows = bench.run_bench(Config(algo="her", hidden=(16, 16), n_envs=2, updates_per_cycle=2, cycles_per_chunk=1,
+                                  buffer_episodes=8), [1, 2], repeats=1)
+    assert [r["seeds"] for r in rows] == [1, 2]
+    for r in rows:
+        assert r["compile_s"] > 0 and r["updates_per_s"] > 0 and r["env_steps_per_s"] > 0
+    table = bench.markdown(rows)
+    assert table.count("\n") == 3 and "updates_per_s" in table
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_generate_lengths_match_a_numpy_oracle(env, n):
+    """Batch sizes around 4 once crashed XLA-CPU's compiler; lengths are the first success + 1."""
+    eps = dm.generate(env, n, seed=1, eps=0.4, sigma=1.5)
+    obs, goal, length = np.asarray(eps.obs), np.asarray(eps.goal), np.asarray(eps.length)
+    for i in range(n):
+        d = np.linalg.norm(obs[i, 1:] - goal[i], axis=-1) < 1.0
+        assert length[i] == (np.argmax(d) + 1 if d.any() else env.horizon)
