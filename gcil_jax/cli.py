@@ -10,7 +10,7 @@ import time
 
 from gcil_jax.config import ALGOS, DISC_INPUTS, REWARD_MIXES, SCHEDULES, Config, with_schedule
 
-_SCHEDULE_FIELDS = ("n_envs", "updates_per_cycle", "disc_updates_per_cycle", "cycles_per_chunk", "chunks_per_iter")
+_SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
 SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
               "fetch_stack_two": (0.1, 0.0)}
@@ -89,13 +89,15 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
     t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps are taken from DIR/config.json)")
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
-                   help="paper: 1 env x 300 steps + 200 updates per cycle, 250 cycles (75k steps) per iteration; "
-                        "fast: 8 envs + 100 updates per cycle, 25 cycles (60k steps) per iteration (default fast)")
+                   help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
+                        "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1); "
+                        "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
+                        "Adam 1e-3, delta 0.3 (default fast)")
     t.add_argument("--n-envs", type=_positive_int, default=None, help="parallel envs (episodes) per cycle (overrides the schedule)")
     t.add_argument("--updates-per-cycle", type=_positive_int, default=None, help="gradient updates per cycle (overrides the schedule)")
     t.add_argument("--cycles-per-chunk", type=_positive_int, default=None, help="cycles per compiled chunk (overrides the schedule)")
     t.add_argument("--chunks-per-iter", type=_positive_int, default=None, help="chunks per iteration; evaluation, logging and checkpoints happen once per iteration")
-    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 256,256)")
+    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 64,64; paper schedule 256,256)")
     t.add_argument("--batch-size", type=_positive_int, default=None, help=f"agent transitions per update (default {d.batch_size})")
     t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
     t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")

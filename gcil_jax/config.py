@@ -20,22 +20,27 @@ BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need ex
 DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
 
-SCHEDULES: dict[str, dict[str, int]] = {
-    # cycles_per_iter * n_envs * horizon = env steps per iteration (75k in Four Rooms)
-    "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25, chunks_per_iter=10),
-    "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5, chunks_per_iter=5),
+SCHEDULES: dict[str, dict] = {
+    # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
+    # env steps and 50k policy updates per iteration; 2 x 256 networks; Adam 1e-4.
+    "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
+                  chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
+                  critic_lr=1e-4, delta=0.1),
+    # The default: tuned for wall-clock time on a 2-core CPU (README, "Schedules").
+    "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
+                 chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
+                 delta=0.3),
 }
-
 
 @dataclasses.dataclass(frozen=True)
 class Config:
     # what to run
     env: str = "four_rooms"
-    walls: str = "refuse"  # four_rooms: "refuse" (REFERENCE.md) or "slide" along walls
+    walls: str = "slide"  # four_rooms: "slide" along walls (default) or "refuse" (REFERENCE.md)
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
-    total_steps: int = 600_000  # env steps (gradient updates for algo=bc)
+    total_steps: int = 3_000_000  # env steps (gradient updates for algo=bc)
     # schedule
     schedule: str = "fast"
     n_envs: int = 8
@@ -43,9 +48,9 @@ class Config:
     cycles_per_chunk: int = 5
     chunks_per_iter: int = 5
     # DDPG
-    hidden: tuple[int, ...] = (256, 256)
-    actor_lr: float = 1e-4
-    critic_lr: float = 1e-4
+    hidden: tuple[int, ...] = (64, 64)
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
     polyak: float = 0.95
     batch_size: int = 256
     expert_batch_size: int = 96
@@ -72,14 +77,14 @@ class Config:
     q_filter: bool = False
     # discriminator (gail, goalgail)
     disc_input: str = "ssg"  # (s, s', g) as in the authors' code: state-only
-    disc_hidden: tuple[int, ...] = (256, 256)
+    disc_hidden: tuple[int, ...] = (64, 64)
     disc_lr: float = 1e-3
     disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
     disc_batch_size: int = 256  # agent and expert samples each
     disc_norm: bool = False  # feed D normalised states/goals (the authors' D saw raw inputs)
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
-    reward_mix: str = "original"  # original: delta*log D (w_task=0); paper: (1-delta)*1[success] + delta*log D
-    delta: float = 0.1
+    reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
+    delta: float = 0.3
     delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)
     # evaluation
     eval_noise: float = 0.0

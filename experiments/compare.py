@@ -1,0 +1,146 @@
+"""Compare methods (or any config variants) on one task: mean and one std over vmapped
+seeds, against env steps, with the authors' logged curves where they exist.
+
+    python -m experiments.compare --out results/fig3 --seeds 3 --total-steps 600000 \\
+        goalgail:algo=goalgail her:algo=her gail:algo=gail
+
+Each positional argument is ``LABEL:key=value,key=value`` (Config fields).  Writes
+``runs/LABEL/`` (full run directories), ``curves.csv`` and ``curves.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import glob
+import json
+import os
+import time
+
+import numpy as np
+
+from gcil_jax.config import Config
+
+REF_DIR = os.path.join(os.path.dirname(__file__), "reference")
+REF_MODES = {"goalgail": "gail_her", "gail": "gail", "her": "her"}
+
+
+def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Authors' curves: mode -> (env steps, mean, std) over their seeds."""
+    if env != "four_rooms":
+        return {}
+    runs: dict[str, list[list[float]]] = {}
+    for d in sorted(glob.glob(os.path.join(REF_DIR, "fourroom", "*"))):
+        with open(os.path.join(d, "variant.json")) as f:
+            mode = json.load(f)["mode"]
+        with open(os.path.join(d, "progress.csv")) as f:
+            runs.setdefault(mode, []).append([float(r["Outer_Success"]) for r in csv.DictReader(f)])
+    out = {}
+    for mode, rs in runs.items():
+        n = min(len(r) for r in rs)
+        a = np.array([r[:n] for r in rs])
+        out[mode] = (np.arange(n) * 75_000, a.mean(0), a.std(0))
+    return out
+
+
+def _parse_value(field: dataclasses.Field, v: str):
+    t = str(field.type)
+    if "tuple" in t:
+        return tuple(int(x) for x in v.split("/"))
+    if "bool" in t:
+        return v.lower() in ("1", "true", "yes")
+    if "int" in t and "float" not in t:
+        return int(v)
+    if "float" in t:
+        return float(v)
+    return None if v == "None" else v
+
+
+def parse_variant(spec: str) -> tuple[str, dict]:
+    label, _, rest = spec.partition(":")
+    fields = {f.name: f for f in dataclasses.fields(Config)}
+    kw = {}
+    for item in filter(None, rest.split(",")):
+        k, _, v = item.partition("=")
+        if k not in fields:
+            raise SystemExit(f"unknown config field {k!r} in {spec!r}")
+        kw[k] = _parse_value(fields[k], v)
+    return label, kw
+
+
+def run_variants(variants: list[tuple[str, dict]], out: str, base: Config) -> dict[str, list[dict]]:
+    from gcil_jax.driver import run
+
+    results = {}
+    for label, kw in variants:
+        cfg = dataclasses.replace(base, **kw).validate()
+        t0 = time.perf_counter()
+        res = run(cfg, os.path.join(out, "runs", label), progress=False, plot=True, log=lambda s: None)
+        print(f"{label}: {time.perf_counter() - t0:.0f} s, final coverage {res.rows[-1]['coverage']:.3f}", flush=True)
+        results[label] = res.rows
+    return results
+
+
+def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four_rooms",
+          reference: bool = True) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(os.path.join(out, "curves.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["label", "iteration", "env_steps", "updates", "wall_time", "coverage_mean", "coverage_std", "coverage_per_seed"])
+        for label, rows in results.items():
+            for r in rows:
+                cov = [v for k, v in r.items() if k.startswith("coverage_seed")]
+                w.writerow([label, r["iteration"], r["env_steps"], r["updates"], r["wall_time"],
+                            f"{np.mean(cov):.4f}", f"{np.std(cov):.4f}", " ".join(f"{c:.4f}" for c in cov)])
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    refs = reference_curves(env) if reference else {}
+    for i, (label, rows) in enumerate(results.items()):
+        c = colors[i % len(colors)]
+        x = np.array([r["env_steps"] or r["updates"] for r in rows])
+        cov = np.array([[v for k, v in r.items() if k.startswith("coverage_seed")] for r in rows])
+        m, s = cov.mean(1), cov.std(1)
+        ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seeds)")
+        ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
+        algo = label.split("_")[0] if label.split("_")[0] in REF_MODES else label
+        if algo in REF_MODES and REF_MODES[algo] in refs:
+            rx, rm, rs = refs[REF_MODES[algo]]
+            keep = rx <= x.max() * 1.05
+            ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--", label=f"{label}: authors' logs (3 seeds)")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("coverage")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "curves.png"), dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("variants", nargs="+", help="LABEL:key=value,... (Config fields; tuples as 64/64)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--total-steps", type=int, default=600_000)
+    p.add_argument("--schedule", choices=("fast", "paper"), default="fast")
+    p.add_argument("--title", default="")
+    p.add_argument("--no-reference", action="store_true")
+    a = p.parse_args(argv)
+    from gcil_jax.config import with_schedule
+
+    base = dataclasses.replace(with_schedule(Config(), a.schedule), seeds=a.seeds, total_steps=a.total_steps)
+    os.makedirs(a.out, exist_ok=True)
+    variants = [parse_variant(v) for v in a.variants]
+    results = run_variants(variants, a.out, base)
+    write(results, a.out, a.title or f"four_rooms, {a.schedule} schedule", reference=not a.no_reference)
+    print(f"wrote {a.out}/curves.csv and curves.png")
+
+
+if __name__ == "__main__":
+    main()
