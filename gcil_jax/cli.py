@@ -102,6 +102,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
     t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
     t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
+    t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
+    t.add_argument("--polyak-per-update", action=argparse.BooleanOptionalAction, default=None,
+                   help="average the targets after every update instead of once per cycle")
     t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
     t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")

@@ -52,6 +52,7 @@ class Config:
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     polyak: float = 0.95
+    polyak_per_update: bool = False  # False: once per cycle (the authors' code)
     batch_size: int = 256
     expert_batch_size: int = 96
     random_eps: float = 0.3

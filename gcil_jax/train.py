@@ -175,7 +175,14 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             info["bc_beta"] = beta
         learner = learner.replace(actor=optax.apply_updates(learner.actor, upd), actor_opt=actor_opt,
                                   critic=critic, critic_opt=critic_opt, updates=learner.updates + 1)
+        if use_env and cfg.polyak_per_update:
+            learner = polyak_targets(learner)
         return learner, info
+
+    def polyak_targets(learner: Learner) -> Learner:
+        mix = lambda t, s: jax.tree.map(lambda a, b: cfg.polyak * a + (1 - cfg.polyak) * b, t, s)
+        return learner.replace(target_actor=mix(learner.target_actor, learner.actor),
+                               target_critic=mix(learner.target_critic, learner.critic))
 
     # ---------------------------------------------------------------- one discriminator update
     def disc_update(learner: Learner, key):
@@ -208,10 +215,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             info.update(jax.tree.map(jnp.mean, dinfo))
         learner, uinfo = jax.lax.scan(update, learner, jax.random.split(k_upd, cfg.updates_per_cycle))
         info.update(jax.tree.map(jnp.mean, uinfo))
-        if use_env:
-            mix = lambda t, s: jax.tree.map(lambda a, b: cfg.polyak * a + (1 - cfg.polyak) * b, t, s)
-            learner = learner.replace(target_actor=mix(learner.target_actor, learner.actor),
-                                      target_critic=mix(learner.target_critic, learner.critic))
+        if use_env and not cfg.polyak_per_update:
+            learner = polyak_targets(learner)
         return learner, info
 
     def chunk_one(learner: Learner):
