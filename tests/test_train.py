@@ -94,3 +94,16 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     rows = [json.loads(x) for x in open(out / "metrics.jsonl")]
     assert [x["iteration"] for x in rows] == list(range(1, done + 2))
     assert rows[-1]["env_steps"] == (done + 1) * 2400
+
+
+@pytest.mark.parametrize("per_update, polyak", [(True, 0.0), (False, 1.0)])
+def test_polyak_targets(env, per_update, polyak):
+    fns = tr.make_train(tiny(algo="her", polyak=polyak, polyak_per_update=per_update), env, None)
+    L0 = fns.init(jnp.arange(1))
+    init_target = jax.tree.map(np.asarray, L0.target_critic)
+    L, _ = fns.chunk(L0)
+    for t, o, i in zip(jax.tree.leaves(L.target_critic), jax.tree.leaves(L.critic), jax.tree.leaves(init_target)):
+        if polyak == 0.0:  # targets follow the online network exactly
+            np.testing.assert_array_equal(np.asarray(t), np.asarray(o))
+        else:  # polyak 1: targets never move
+            np.testing.assert_array_equal(np.asarray(t), i)
