@@ -91,12 +91,6 @@ class Config:
     eval_noise: float = 0.0
 
     @property
-    def env_steps_per_cycle(self) -> int:
-        from envs import make
-
-        return self.n_envs * make_env(self).horizon
-
-    @property
     def uses_env(self) -> bool:
         return self.algo in ENV_ALGOS
 

@@ -24,12 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import envs
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
 from gcil_jax import demos as dm
 from gcil_jax.config import Config, make_env
-from gcil_jax.train import TrainFns, make_train
+from gcil_jax.train import make_train
 
 
 class TrainingError(RuntimeError):

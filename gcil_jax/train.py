@@ -12,7 +12,6 @@ all inside one ``lax.scan``.  The leading axis of every Learner leaf is the seed
 """
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Callable, NamedTuple
 
 import jax

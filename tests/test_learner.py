@@ -1,5 +1,4 @@
 """Learner sanity: TD error and BC loss fall; expert relabeling helps BC reach demo states."""
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +8,7 @@ import optax
 from conftest import tiny
 from gcil_jax import buffer as rb
 from gcil_jax.demos import collect_episodes, noisy_expert
-from gcil_jax.losses import bc_loss, critic_loss
+from gcil_jax.losses import critic_loss
 from gcil_jax.train import make_train
 
 
