@@ -99,13 +99,17 @@ class Config:
         return self.algo in DEMO_ALGOS
 
     @property
+    def uses_bc(self) -> bool:
+        return self.algo in BC_ALGOS
+
+    @property
     def uses_disc(self) -> bool:
         return self.algo in DISC_ALGOS
 
     @property
     def needs_actions(self) -> bool:
         """Whether expert actions are read anywhere (BC losses, or an (s,a,g) discriminator)."""
-        return self.algo in BC_ALGOS or (self.uses_disc and self.disc_input == "sag")
+        return self.uses_bc or (self.uses_disc and self.disc_input == "sag")
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)

@@ -155,6 +155,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     status = "done"
     elapsed0 = meta["elapsed"]
     wall0 = time.perf_counter()
+    elapsed = lambda: elapsed0 + time.perf_counter() - wall0  # noqa: E731  (across resumes)
     try:
         it, ch = meta["iteration"], meta["chunk"]
         iter_t, iter_steps0, iter_upd0 = time.perf_counter(), None, None
@@ -186,7 +187,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(cov)})
                 means = {k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]}
                 row.update(means)
-                row.update(wall_time=round(elapsed0 + time.perf_counter() - wall0, 3),
+                row.update(wall_time=round(elapsed(), 3),
                            env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
                            updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
                            eval_s=round(eval_s, 3))
@@ -204,14 +205,13 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
 
                     coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
                 bar.iteration(it, row)
-                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0,
-                                             "elapsed": elapsed0 + time.perf_counter() - wall0})
+                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()})
             if stop["signal"] is not None and it < n_iters:
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
                     partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
                     ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
                               {"iteration": it, "chunk": ch, "infos": partial,
-                               "elapsed": elapsed0 + time.perf_counter() - wall0})
+                               "elapsed": elapsed()})
                 status = "interrupted"
                 break
         if it >= n_iters and max_iters is not None and n_iters < math.ceil(cfg.total_steps / per_iter):

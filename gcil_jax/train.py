@@ -152,7 +152,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         ka, ke = jax.random.split(key)
         info = {}
         batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
-        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.algo in ("bc", "bc_her") else None
+        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc else None
         beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
@@ -170,7 +170,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             cfg.action_l2, use_q=use_env)
         upd, actor_opt = actor_tx.update(grads, learner.actor_opt, learner.actor)
         info.update(ainfo)
-        if cfg.algo in ("bc", "bc_her"):
+        if cfg.uses_bc:
             info["bc_beta"] = beta
         learner = learner.replace(actor=optax.apply_updates(learner.actor, upd), actor_opt=actor_opt,
                                   critic=critic, critic_opt=critic_opt, updates=learner.updates + 1)
