@@ -1,8 +1,9 @@
 """Goal-conditioned environments for gcil-jax."""
 from envs.base import EnvState, GoalEnv, auto_reset_step
+from envs.block_pusher import BlockPusher
 from envs.four_rooms import FourRooms
 
-REGISTRY = {"four_rooms": FourRooms}
+REGISTRY = {"four_rooms": FourRooms, "block_pusher": BlockPusher}
 
 
 def make(name: str, **options) -> GoalEnv:
@@ -12,4 +13,4 @@ def make(name: str, **options) -> GoalEnv:
     return REGISTRY[name](**options)
 
 
-__all__ = ["EnvState", "GoalEnv", "FourRooms", "REGISTRY", "make", "auto_reset_step"]
+__all__ = ["EnvState", "GoalEnv", "FourRooms", "BlockPusher", "REGISTRY", "make", "auto_reset_step"]

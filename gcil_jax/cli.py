@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from gcil_jax.config import ALGOS, DISC_INPUTS, REWARD_MIXES, SCHEDULES, Config, with_schedule
+from gcil_jax.config import ALGOS, DISC_INPUTS, PHYSICS, REWARD_MIXES, SCHEDULES, Config, with_schedule
 
 _SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
@@ -72,6 +72,9 @@ def parser() -> argparse.ArgumentParser:
         "into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
     d = Config()
     t.add_argument("--env", choices=_env_names(), default=None, help=f"task (default {d.env})")
+    t.add_argument("--physics", choices=PHYSICS, default=None,
+                   help="MuJoCo tasks: mjx = MJX on the JAX device; mujoco = C MuJoCo (multi-threaded) called "
+                        "from the jitted loop; auto = mujoco on a CPU, mjx on an accelerator (default auto)")
     t.add_argument("--walls", choices=("refuse", "slide"), default=None,
                    help="four_rooms: refuse = a move into a wall is not taken (REFERENCE.md); slide = the free axis "
                         f"of the move is kept, like the original's position servo against a wall (default {d.walls})")

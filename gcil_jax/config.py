@@ -19,6 +19,7 @@ DISC_ALGOS = ("gail", "goalgail")  # algorithms with a discriminator reward
 BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need expert actions)
 DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
+PHYSICS = ("auto", "mjx", "mujoco")
 
 SCHEDULES: dict[str, dict] = {
     # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
@@ -37,6 +38,7 @@ class Config:
     # what to run
     env: str = "four_rooms"
     walls: str = "slide"  # four_rooms: "slide" along walls (default) or "refuse" (REFERENCE.md)
+    physics: str = "auto"  # MuJoCo tasks: "mjx", "mujoco" (C, via callback) or "auto" (mujoco on CPU)
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
@@ -142,6 +144,8 @@ class Config:
         for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"unknown physics {self.physics!r}; choose from {', '.join(PHYSICS)}")
         if self.disc_input not in DISC_INPUTS:
             raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
         if self.reward_mix not in REWARD_MIXES:
@@ -156,7 +160,9 @@ class Config:
 def make_env(cfg: "Config"):
     from envs import make
 
-    return make(cfg.env, walls=cfg.walls) if cfg.env == "four_rooms" else make(cfg.env)
+    if cfg.env == "four_rooms":
+        return make(cfg.env, walls=cfg.walls)
+    return make(cfg.env, physics=None if cfg.physics == "auto" else cfg.physics)
 
 
 def with_schedule(cfg: Config, name: str) -> Config:

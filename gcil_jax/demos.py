@@ -22,10 +22,13 @@ class DemoFileError(ValueError):
     """A demonstration file is missing, malformed or for another environment."""
 
 
-def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Array | None = None):
+def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Array | None = None,
+                     success_fn=None):
     """Roll out ``policy(obs, goal, key) -> action`` (batched over ``n`` envs) for one
     horizon.  Returns :class:`Episodes` (lengths cut at the first success) and the per
-    episode success flag."""
+    episode success flag.  ``success_fn(achieved, goal)`` (default ``env.is_success``)
+    decides success; evaluation passes the task's coverage test."""
+    success_fn = success_fn or env.is_success
     k_reset, k_act = jax.random.split(key)
     keys = jax.random.split(k_reset, n)
     s0 = jax.vmap(env.reset)(keys) if goals is None else jax.vmap(env.reset_to)(keys, goals)
@@ -36,7 +39,7 @@ def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Ar
         s, first = carry
         a = policy(s.obs, s.goal, k)
         s2 = jax.vmap(env.step)(s, a)
-        hit = env.is_success(env.achieved_goal(s2.obs), s2.goal)  # transition t reached the goal
+        hit = success_fn(env.achieved_goal(s2.obs), s2.goal)  # transition t reached the goal
         first = jnp.where((first == T) & hit, s.t, first)
         return (s2, first), (s2.obs, a)
 

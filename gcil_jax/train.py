@@ -228,6 +228,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
 
     # ---------------------------------------------------------------- evaluation
     goals = env.eval_goals()
+    coverage_test = getattr(env, "coverage_success", env.is_success)  # e.g. block pusher: block only
 
     def evaluate_one(learner: Learner, key):
         def policy(o, g, k):
@@ -236,7 +237,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
                 a = jnp.clip(a + cfg.eval_noise * jax.random.normal(k, a.shape), -1.0, 1.0)
             return a
 
-        _, succ = collect_episodes(env, policy, key, goals.shape[0], goals)
+        _, succ = collect_episodes(env, policy, key, goals.shape[0], goals, coverage_test)
         return succ
 
     def evaluate_goals(learner):

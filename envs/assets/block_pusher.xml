@@ -1,0 +1,23 @@
+<!-- Pointmass Block Pusher (gcil-jax).  Planar, no gravity: a point agent (sphere, radius
+     0.1) on two slide joints tracked by stiff position servos, and a square block
+     (half-size 0.3) on two slide joints with strong damping, so it only moves while
+     pushed and stops soon after.  Written for gcil-jax from the geometry in REFERENCE.md. -->
+<mujoco model="block_pusher">
+  <option timestep="0.01" gravity="0 0 0" integrator="implicitfast"/>
+  <worldbody>
+    <body name="agent" pos="0 0 0">
+      <joint name="agent_x" type="slide" axis="1 0 0"/>
+      <joint name="agent_y" type="slide" axis="0 1 0"/>
+      <geom name="agent" type="sphere" size="0.1" mass="1" friction="0.1 0.005 0.0001"/>
+    </body>
+    <body name="block" pos="0 0 0">
+      <joint name="block_x" type="slide" axis="1 0 0" damping="20"/>
+      <joint name="block_y" type="slide" axis="0 1 0" damping="20"/>
+      <geom name="block" type="box" size="0.3 0.3 0.3" mass="1" friction="0.1 0.005 0.0001"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <position name="servo_x" joint="agent_x" kp="400" kv="40" ctrllimited="false"/>
+    <position name="servo_y" joint="agent_y" kp="400" kv="40" ctrllimited="false"/>
+  </actuator>
+</mujoco>

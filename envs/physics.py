@@ -1,0 +1,99 @@
+"""One MuJoCo model, two ways to step it from inside a jitted program.
+
+* ``mjx``: batched :mod:`mujoco.mjx` on the default JAX device (the accelerator path).
+* ``mujoco``: C MuJoCo through :func:`mujoco.rollout` (multi-threaded over the batch),
+  called from the jitted loop with :func:`jax.pure_callback`.  On a CPU this is far faster
+  than MJX, which is built for wide accelerators.
+
+Both step the same ``MjModel`` from the same state and control, so a task written against
+:class:`Physics` gets the same observations either way.  State is carried as plain arrays
+``(qpos, qvel)``; nothing else is kept between control steps, which is why checkpoints,
+seeds and ``vmap`` work unchanged.  Under ``vmap`` the callback receives the whole batch
+(``vmap_method="expand_dims"``) and rolls it out in one call.
+"""
+from __future__ import annotations
+
+import os
+from math import prod
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+BACKENDS = ("mjx", "mujoco")
+
+
+def default_backend() -> str:
+    """``mjx`` on an accelerator, ``mujoco`` (C, via callback) on a CPU."""
+    return "mujoco" if jax.default_backend() == "cpu" else "mjx"
+
+
+class Physics:
+    """Steps ``(qpos, qvel, ctrl) -> (qpos, qvel)`` over ``n_substeps`` MuJoCo steps."""
+
+    def __init__(self, xml: str, n_substeps: int, backend: str | None = None, nthread: int | None = None):
+        import mujoco
+
+        backend = backend or default_backend()
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown physics backend {backend!r}; choose from {', '.join(BACKENDS)}")
+        self.backend = backend
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        m = self.model
+        self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
+        self.n_substeps = int(n_substeps)
+        self.dt = m.opt.timestep * self.n_substeps
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        nstate = mujoco.mj_stateSize(m, self._spec)
+        if nstate != 1 + self.nq + self.nv:  # time, qpos, qvel: no act, mocap or plugin state
+            raise ValueError("Physics supports models whose full state is (time, qpos, qvel) only")
+        self.qpos0 = np.asarray(m.qpos0, np.float32)
+        if backend == "mjx":
+            from mujoco import mjx
+
+            self._mjx = mjx
+            self._mx = mjx.put_model(m)
+            self._d0 = mjx.make_data(self._mx)
+        else:
+            import mujoco.rollout
+
+            self._nthread = nthread or max(1, min(os.cpu_count() or 1, 8))
+            self._datas = [mujoco.MjData(m) for _ in range(self._nthread)]
+            self._rollout = mujoco.rollout.Rollout(nthread=self._nthread)
+
+    # ------------------------------------------------------------------ single env
+    def step(self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """One control step for one environment (``vmap`` it for a batch)."""
+        if self.backend == "mjx":
+            d = self._d0.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+            d = jax.lax.fori_loop(0, self.n_substeps, lambda _, d: self._mjx.step(self._mx, d), d)
+            return d.qpos.astype(jnp.float32), d.qvel.astype(jnp.float32)
+        shapes = (jax.ShapeDtypeStruct(qpos.shape, jnp.float32), jax.ShapeDtypeStruct(qvel.shape, jnp.float32))
+        return jax.pure_callback(self._c_step, shapes, qpos, qvel, ctrl, vmap_method="expand_dims")
+
+    # ------------------------------------------------------------------ host side
+    def _c_step(self, qpos, qvel, ctrl):
+        qpos, qvel, ctrl = np.asarray(qpos), np.asarray(qvel), np.asarray(ctrl)
+        lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
+        b = prod(lead)
+        state = np.zeros((b, 1 + self.nq + self.nv))
+        state[:, 1:1 + self.nq] = np.broadcast_to(qpos, lead + (self.nq,)).reshape(b, self.nq)
+        state[:, 1 + self.nq:] = np.broadcast_to(qvel, lead + (self.nv,)).reshape(b, self.nv)
+        control = np.broadcast_to(ctrl, lead + (self.nu,)).reshape(b, 1, self.nu).astype(np.float64)
+        out, _ = self._rollout.rollout(self.model, self._datas, state, control, nstep=self.n_substeps)
+        last = out[:, -1]
+        q = last[:, 1:1 + self.nq].reshape(lead + (self.nq,)).astype(np.float32)
+        v = last[:, 1 + self.nq:].reshape(lead + (self.nv,)).astype(np.float32)
+        return q, v
+
+    def step_numpy(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray):
+        """Host-side batched step with C MuJoCo (any backend; used by the Gymnasium adapter
+        and by tests as the reference)."""
+        if not hasattr(self, "_rollout"):
+            import mujoco
+            import mujoco.rollout
+
+            self._nthread = 1
+            self._datas = [mujoco.MjData(self.model)]
+            self._rollout = mujoco.rollout.Rollout(nthread=1)
+        return self._c_step(qpos, qvel, ctrl)
