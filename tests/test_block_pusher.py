@@ -1,0 +1,103 @@
+"""Block Pusher on MuJoCo: both backends agree, the block moves only when pushed, the
+scripted expert succeeds, and the task trains through the fused chunk."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from conftest import tiny
+from envs.block_pusher import REACH, START, feasible
+from gcil_jax import train as tr
+from gcil_jax.demos import collect_episodes, generate, noisy_expert
+
+
+@pytest.fixture(scope="module")
+def bp():
+    return envs.make("block_pusher", physics="mujoco")
+
+
+def _roll(env, actions, goals):
+    """Open-loop rollout of ``actions (T, n, 2)`` from the start state; positions (T+1, n, 4)."""
+    s0 = jax.vmap(env.reset_to)(jax.random.split(jax.random.PRNGKey(0), goals.shape[0]), goals)
+
+    def body(s, a):
+        s = jax.vmap(env.step)(s, a)
+        return s, s.physics[0]
+
+    _, q = jax.jit(lambda a: jax.lax.scan(body, s0, a))(actions)
+    return np.concatenate([np.asarray(s0.physics[0])[None], np.asarray(q)], 0)
+
+
+def test_backends_agree_on_a_50_step_trajectory(bp):
+    # expert actions recorded on the C backend (so the agent pushes the block: contacts),
+    # replayed open-loop on both
+    goals = bp.eval_goals()[:4]
+    eps, _ = jax.jit(lambda k: collect_episodes(bp, noisy_expert(bp, 0.3, 0.2), k, 4, goals))(jax.random.PRNGKey(3))
+    actions = jnp.asarray(eps.actions[:, :50]).swapaxes(0, 1)
+    q_c = _roll(bp, actions, goals)
+    q_x = _roll(envs.make("block_pusher", physics="mjx"), actions, goals)
+    assert np.abs(q_c[-1, :, 2:] - q_c[0, :, 2:]).max() > 0.3  # the block was pushed
+    np.testing.assert_allclose(q_x, q_c, atol=1e-3)
+
+
+def test_callback_batches_nested_vmap_like_a_flat_loop(bp):
+    # seeds x envs: the C callback sees both batch axes at once
+    key = jax.random.PRNGKey(1)
+    q = jnp.asarray(START) + 0.2 * jax.random.uniform(key, (2, 3, 4), minval=-1, maxval=1)
+    v = jnp.zeros((2, 3, 4))
+    u = jax.random.uniform(jax.random.fold_in(key, 1), (2, 3, 2), minval=-1, maxval=1)
+    q2, v2 = jax.jit(jax.vmap(jax.vmap(bp.physics.step)))(q, v, u)
+    for i in range(2):
+        for j in range(3):
+            qi, vi = bp.physics.step_numpy(np.asarray(q[i, j]), np.asarray(v[i, j]), np.asarray(u[i, j]))
+            np.testing.assert_allclose(np.asarray(q2[i, j]), qi, rtol=1e-6, atol=1e-7)
+            np.testing.assert_allclose(np.asarray(v2[i, j]), vi, rtol=1e-6, atol=1e-7)
+
+
+def test_block_moves_only_when_pushed(bp):
+    goals = jnp.zeros((2, 4))
+    away = jnp.broadcast_to(jnp.array([[-1.0, 0.3], [0.0, 1.0]]), (40, 2, 2))  # never touches the block
+    q = _roll(bp, away, goals)
+    np.testing.assert_array_equal(q[:, :, 2:], np.broadcast_to(START[2:], q[:, :, 2:].shape))
+    assert np.abs(q[-1, :, :2]).max() > 3.0  # the agent did move
+    push = jnp.broadcast_to(jnp.array([[1.0, 0.0]]), (20, 1, 2))  # straight into the block
+    q = _roll(bp, push, jnp.zeros((1, 4)))
+    assert q[-1, 0, 2] > START[2] + 1.0
+    assert abs(q[-1, 0, 3]) < 0.05
+    # and the agent never passes through the block
+    assert (q[:, 0, 2] - q[:, 0, 0] > REACH - 0.05).all()
+
+
+def test_goals_are_feasible_and_success_tests(bp):
+    g = jax.vmap(bp.sample_goal)(jax.random.split(jax.random.PRNGKey(0), 2000))
+    assert bool(feasible(g).all()) and float(jnp.abs(g).max()) <= 1.0
+    ev = bp.eval_goals()
+    assert ev.shape == (300, 4) and bool(feasible(ev).all())
+    ag = jnp.array([0.5, 0.5, -0.5, -0.5])
+    assert not bool(bp.is_success(ag, ag + jnp.array([0.25, 0.0, 0.0, 0.25])))  # 4-D distance 0.35
+    assert bool(bp.is_success(ag, ag + jnp.array([0.15, 0.0, 0.0, 0.15])))
+    # coverage reads the block only
+    assert bool(bp.coverage_success(ag, ag + jnp.array([0.1, 0.1, 2.0, 2.0])))
+    assert not bool(bp.coverage_success(ag, ag + jnp.array([0.3, 0.1, 0.0, 0.0])))
+
+
+def test_expert_success_rate(bp):
+    goals = bp.eval_goals()[:100]
+    _, succ = jax.jit(lambda k: collect_episodes(bp, noisy_expert(bp), k, 100, goals))(jax.random.PRNGKey(0))
+    rate = float(jnp.mean(succ.astype(jnp.float32)))
+    assert rate >= 0.95, rate
+
+
+def test_goalgail_trains_on_block_pusher(bp):
+    demos = generate(bp, 4, seed=0)
+    cfg = tiny(env="block_pusher", algo="goalgail", seeds=2, physics="mujoco")
+    fns = tr.make_train(cfg, bp, demos)
+    L = fns.init(jnp.arange(2))
+    L, info = fns.chunk(L)
+    L, info = fns.chunk(L)
+    assert int(L.env_steps[0]) == 2 * cfg.cycles_per_chunk * cfg.n_envs * bp.horizon
+    for k in ("critic_loss", "disc_loss", "actor_loss"):
+        assert np.isfinite(np.asarray(info[k])).all(), k
+    cov = np.asarray(fns.evaluate(L))
+    assert cov.shape == (2,) and ((0 <= cov) & (cov <= 1)).all()
