@@ -1,9 +1,11 @@
 """Goal-conditioned environments for gcil-jax."""
 from envs.base import EnvState, GoalEnv, auto_reset_step
 from envs.block_pusher import BlockPusher
+from envs.fetch import FetchPickAndPlace, FetchStackTwo
 from envs.four_rooms import FourRooms
 
-REGISTRY = {"four_rooms": FourRooms, "block_pusher": BlockPusher}
+REGISTRY = {"four_rooms": FourRooms, "block_pusher": BlockPusher, "fetch_pick_and_place": FetchPickAndPlace,
+            "fetch_stack_two": FetchStackTwo}
 
 
 def make(name: str, **options) -> GoalEnv:
@@ -13,4 +15,4 @@ def make(name: str, **options) -> GoalEnv:
     return REGISTRY[name](**options)
 
 
-__all__ = ["EnvState", "GoalEnv", "FourRooms", "BlockPusher", "REGISTRY", "make", "auto_reset_step"]
+__all__ = ["EnvState", "GoalEnv", "FourRooms", "BlockPusher", "FetchPickAndPlace", "FetchStackTwo", "REGISTRY", "make", "auto_reset_step"]

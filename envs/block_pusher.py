@@ -100,7 +100,8 @@ class BlockPusher:
     def eval_goals(self) -> jax.Array:
         rng = np.random.default_rng(EVAL_SEED)
         goals = rng.uniform(-1.0, 1.0, (4 * N_EVAL, 4)).astype(np.float32)
-        return jnp.asarray(goals[np.asarray(feasible(goals))][:N_EVAL])
+        ok = np.max(np.abs(goals[:, 2:] - goals[:, :2]), axis=-1) > REACH + 0.05  # feasible(), in NumPy
+        return jnp.asarray(goals[ok][:N_EVAL])
 
     def expert_action(self, obs: jax.Array, goal: jax.Array) -> jax.Array:
         """Push the block along x, then along y, then walk the agent to its goal.
