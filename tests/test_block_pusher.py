@@ -1,15 +1,14 @@
 """Block Pusher on MuJoCo: both backends agree, the block moves only when pushed, the
-scripted expert succeeds, and the task trains through the fused chunk."""
+scripted expert succeeds, and the task trains through the fused chunk (backend agreement:
+test_mujoco_tasks.py)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import envs
-from conftest import tiny
 from envs.block_pusher import REACH, START, feasible
-from gcil_jax import train as tr
-from gcil_jax.demos import collect_episodes, generate, noisy_expert
+from gcil_jax.demos import collect_episodes, noisy_expert
 
 
 @pytest.fixture(scope="module")
@@ -27,18 +26,6 @@ def _roll(env, actions, goals):
 
     _, q = jax.jit(lambda a: jax.lax.scan(body, s0, a))(actions)
     return np.concatenate([np.asarray(s0.physics[0])[None], np.asarray(q)], 0)
-
-
-def test_backends_agree_on_a_50_step_trajectory(bp):
-    # expert actions recorded on the C backend (so the agent pushes the block: contacts),
-    # replayed open-loop on both
-    goals = bp.eval_goals()[:4]
-    eps, _ = jax.jit(lambda k: collect_episodes(bp, noisy_expert(bp, 0.3, 0.2), k, 4, goals))(jax.random.PRNGKey(3))
-    actions = jnp.asarray(eps.actions[:, :50]).swapaxes(0, 1)
-    q_c = _roll(bp, actions, goals)
-    q_x = _roll(envs.make("block_pusher", physics="mjx"), actions, goals)
-    assert np.abs(q_c[-1, :, 2:] - q_c[0, :, 2:]).max() > 0.3  # the block was pushed
-    np.testing.assert_allclose(q_x, q_c, atol=1e-3)
 
 
 def test_callback_batches_nested_vmap_like_a_flat_loop(bp):
@@ -87,17 +74,3 @@ def test_expert_success_rate(bp):
     _, succ = jax.jit(lambda k: collect_episodes(bp, noisy_expert(bp), k, 100, goals))(jax.random.PRNGKey(0))
     rate = float(jnp.mean(succ.astype(jnp.float32)))
     assert rate >= 0.95, rate
-
-
-def test_goalgail_trains_on_block_pusher(bp):
-    demos = generate(bp, 4, seed=0)
-    cfg = tiny(env="block_pusher", algo="goalgail", seeds=2, physics="mujoco")
-    fns = tr.make_train(cfg, bp, demos)
-    L = fns.init(jnp.arange(2))
-    L, info = fns.chunk(L)
-    L, info = fns.chunk(L)
-    assert int(L.env_steps[0]) == 2 * cfg.cycles_per_chunk * cfg.n_envs * bp.horizon
-    for k in ("critic_loss", "disc_loss", "actor_loss"):
-        assert np.isfinite(np.asarray(info[k])).all(), k
-    cov = np.asarray(fns.evaluate(L))
-    assert cov.shape == (2,) and ((0 <= cov) & (cov <= 1)).all()

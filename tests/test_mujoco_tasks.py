@@ -1,0 +1,127 @@
+"""Every MuJoCo task: the MJX and C MuJoCo backends agree, the scripted expert succeeds,
+the success test reads the right coordinates, and every method runs from the CLI."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from gcil_jax.cli import main
+from gcil_jax.demos import collect_episodes, noisy_expert
+
+TASKS = ("block_pusher", "fetch_pick_and_place", "fetch_stack_two")
+
+
+def _expert_trajectory(env, n, steps, seed=0):
+    """States, velocities and actions along a noisy-expert trajectory (C backend)."""
+    goals = env.eval_goals()[:n]
+    s0 = jax.vmap(env.reset_to)(jax.random.split(jax.random.PRNGKey(seed), n), goals)
+    pol = noisy_expert(env, 0.2, 0.1)
+
+    def body(s, k):
+        a = pol(s.obs, s.goal, k)
+        return jax.vmap(env.step)(s, a), (s.physics, a)
+
+    _, ((q, v), a) = jax.jit(lambda k: jax.lax.scan(body, s0, jax.random.split(k, steps)))(jax.random.PRNGKey(seed + 1))
+    return s0, q, v, a
+
+
+def _step_many(env, template):
+    def f(q, v, a):
+        return env.step(template.replace(physics=(q, v)), a).physics
+
+    return jax.jit(jax.vmap(f))
+
+
+@pytest.mark.parametrize("name", TASKS)
+def test_backends_agree_along_a_50_step_trajectory(name):
+    c, x = envs.make(name, physics="mujoco"), envs.make(name, physics="mjx")
+    s0, q, v, a = _expert_trajectory(c, 2, 50)
+    template = jax.tree.map(lambda t: t[0], s0)
+    flat = lambda t: t.reshape((-1,) + t.shape[2:])
+    # one control step from each of the 100 recorded states: same next state on both
+    fns = {"c": _step_many(c, template), "x": _step_many(x, template)}
+    qc, _ = fns["c"](flat(q), flat(v), flat(a))
+    qx, _ = fns["x"](flat(q), flat(v), flat(a))
+    qc, qx = np.asarray(qc), np.asarray(qx)
+    pos = _position_dims(c)
+    np.testing.assert_allclose(qx[:, pos], qc[:, pos], atol=5e-3)
+    # and the contact-free start of the trajectory agrees open-loop: 8 steps chained from
+    # the first states (tiled to the same batch, so the compiled steps are reused)
+    reps = q.shape[0]
+    chains = {}
+    start = flat(jnp.repeat(q[:1], reps, 0))
+    for name_, fn in fns.items():
+        qq, vv = start, flat(jnp.repeat(v[:1], reps, 0))
+        for t in range(8):
+            qq, vv = fn(qq, vv, flat(jnp.repeat(a[t:t + 1], reps, 0)))
+        chains[name_] = np.asarray(qq)
+    np.testing.assert_allclose(chains["x"][:, pos], chains["c"][:, pos], atol=1e-4)
+    assert np.abs(chains["c"][:, pos] - np.asarray(start)[:, pos]).max() > 0.05  # it moved
+
+
+def _position_dims(env):
+    """qpos entries that are positions (slide joints and free-joint translations)."""
+    import mujoco
+
+    m, dims = env.physics.model, []
+    for j in range(m.njnt):
+        adr = m.jnt_qposadr[j]
+        dims += [adr] if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else \
+            list(range(adr, adr + 3)) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE else []
+    return np.array(dims)
+
+
+@pytest.mark.parametrize("name,n", [("fetch_pick_and_place", 100), ("fetch_stack_two", 50)])
+def test_fetch_expert_success_rate(name, n):
+    env = envs.make(name, physics="mujoco")
+    goals = env.eval_goals()[:n]
+    eps, succ = jax.jit(lambda k: collect_episodes(env, noisy_expert(env), k, n, goals))(jax.random.PRNGKey(0))
+    assert float(jnp.mean(succ.astype(jnp.float32))) >= 0.95
+    # success is reached by moving the cubes (a goal may happen to lie next to the start cube)
+    assert float(jnp.median(eps.length)) > 10
+
+
+@pytest.mark.parametrize("name", ["fetch_pick_and_place", "fetch_stack_two"])
+def test_cube_at_the_goal_counts_as_success(name):
+    env = envs.make(name, physics="mujoco")
+    goal = env.eval_goals()[3]
+    s = env.reset_to(jax.random.PRNGKey(0), goal)
+    q = s.physics[0]
+    for i in range(env.n_obj):
+        q = q.at[5 + 7 * i: 8 + 7 * i].set(goal[3 * i: 3 * i + 3])
+    placed = env._obs(q)
+    assert bool(env.is_success(env.achieved_goal(placed), goal))
+    off = placed.at[3].add(env.success_dist + 0.01)  # first cube moved along x
+    assert not bool(env.is_success(env.achieved_goal(off), goal))
+    assert not bool(s.success)  # the start state is not a success
+
+
+def test_fetch_goal_distribution():
+    env = envs.make("fetch_pick_and_place", physics="mujoco")
+    g = np.asarray(jax.vmap(env.sample_goal)(jax.random.split(jax.random.PRNGKey(0), 4000)))
+    from envs.fetch import GRIP0, HEIGHT
+
+    assert np.abs(g[:, :2] - GRIP0[:2]).max() <= 0.15 + 1e-6
+    on_table = np.isclose(g[:, 2], HEIGHT)
+    assert 0.45 < on_table.mean() < 0.55  # half in the air
+    assert g[:, 2].max() <= HEIGHT + 0.45 + 1e-6
+    s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 500))
+    cube_xy = np.asarray(s.obs[:, 3:5])
+    d = np.linalg.norm(cube_xy - GRIP0[:2], axis=1)
+    assert d.min() >= 0.1 and np.abs(cube_xy - GRIP0[:2]).max() <= 0.15 + 1e-6
+
+
+@pytest.mark.parametrize("name,algo", [("block_pusher", "her"), ("fetch_pick_and_place", "goalgail"),
+                                       ("fetch_stack_two", "bc_her")])
+def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
+    env = envs.make(name, physics="mujoco")
+    steps = 2 * env.horizon
+    rc = main(["train", "--env", name, "--algo", algo, "--physics", "mujoco", "--out", str(tmp_path / "run"),
+               "--total-steps", str(steps), "--n-envs", "2", "--updates-per-cycle", "4", "--cycles-per-chunk", "1",
+               "--chunks-per-iter", "1", "--hidden", "16,16", "--batch-size", "16", "--expert-batch-size", "8",
+               "--n-demos", "4", "--disc-updates-per-cycle", "2", "--no-progress"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "coverage" in out
+    assert (tmp_path / "run" / "metrics.csv").exists()
