@@ -18,6 +18,8 @@ from math import prod
 
 import jax
 import jax.numpy as jnp
+import mujoco
+import mujoco.rollout
 import numpy as np
 
 BACKENDS = ("mjx", "mujoco")
@@ -32,8 +34,6 @@ class Physics:
     """Steps ``(qpos, qvel, ctrl) -> (qpos, qvel)`` over ``n_substeps`` MuJoCo steps."""
 
     def __init__(self, xml: str, n_substeps: int, backend: str | None = None, nthread: int | None = None):
-        import mujoco
-
         backend = backend or default_backend()
         if backend not in BACKENDS:
             raise ValueError(f"unknown physics backend {backend!r}; choose from {', '.join(BACKENDS)}")
@@ -55,11 +55,10 @@ class Physics:
             self._mx = mjx.put_model(m)
             self._d0 = mjx.make_data(self._mx)
         else:
-            import mujoco.rollout
-
             self._nthread = nthread or max(1, min(os.cpu_count() or 1, 8))
             self._datas = [mujoco.MjData(m) for _ in range(self._nthread)]
             self._rollout = mujoco.rollout.Rollout(nthread=self._nthread)
+        self._bufs: dict[int, tuple] = {}
 
     # ------------------------------------------------------------------ single env
     def step(self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -72,15 +71,27 @@ class Physics:
         return jax.pure_callback(self._c_step, shapes, qpos, qvel, ctrl, vmap_method="expand_dims")
 
     # ------------------------------------------------------------------ host side
+    def _buffers(self, b: int):
+        """Per-batch-size inputs and outputs for ``rollout(skip_checks=True)`` (reused)."""
+        buf = self._bufs.get(b)
+        if buf is None:
+            n = self.n_substeps
+            buf = ([self.model] * b, np.zeros((b, 1 + self.nq + self.nv)), np.zeros((b, n, self.nu)),
+                   np.empty((b, n, 1 + self.nq + self.nv)), np.empty((b, n, self.model.nsensordata)))
+            self._bufs[b] = buf
+        return buf
+
     def _c_step(self, qpos, qvel, ctrl):
         qpos, qvel, ctrl = np.asarray(qpos), np.asarray(qvel), np.asarray(ctrl)
         lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
         b = prod(lead)
-        state = np.zeros((b, 1 + self.nq + self.nv))
+        models, state, control, out, sens = self._buffers(b)
         state[:, 1:1 + self.nq] = np.broadcast_to(qpos, lead + (self.nq,)).reshape(b, self.nq)
         state[:, 1 + self.nq:] = np.broadcast_to(qvel, lead + (self.nv,)).reshape(b, self.nv)
-        control = np.broadcast_to(ctrl, lead + (self.nu,)).reshape(b, 1, self.nu).astype(np.float64)
-        out, _ = self._rollout.rollout(self.model, self._datas, state, control, nstep=self.n_substeps)
+        control[:] = np.broadcast_to(ctrl, lead + (self.nu,)).reshape(b, 1, self.nu)
+        # shapes, dtypes and contiguity are guaranteed above, so the wrapper's checks are skipped
+        self._rollout.rollout(models, self._datas, state, control, skip_checks=True, nstep=self.n_substeps,
+                              control_spec=mujoco.mjtState.mjSTATE_CTRL.value, state=out, sensordata=sens)
         last = out[:, -1]
         q = last[:, 1:1 + self.nq].reshape(lead + (self.nq,)).astype(np.float32)
         v = last[:, 1 + self.nq:].reshape(lead + (self.nv,)).astype(np.float32)
@@ -90,9 +101,6 @@ class Physics:
         """Host-side batched step with C MuJoCo (any backend; used by the Gymnasium adapter
         and by tests as the reference)."""
         if not hasattr(self, "_rollout"):
-            import mujoco
-            import mujoco.rollout
-
             self._nthread = 1
             self._datas = [mujoco.MjData(self.model)]
             self._rollout = mujoco.rollout.Rollout(nthread=1)

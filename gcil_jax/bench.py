@@ -81,3 +81,54 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
         with open(out, "w") as f:
             json.dump({"machine": machine(), "schedule": schedule, "rows": rows}, f, indent=2)
     return rows
+
+
+# ---------------------------------------------------------------------------------------
+# Environment throughput alone: one jitted horizon of N parallel envs (random actions)
+# ---------------------------------------------------------------------------------------
+def env_steps_one(env_name: str, physics: str, n: int, repeats: int = 3) -> dict:
+    """Env steps/s of ``n`` parallel episodes of ``env_name`` on ``physics``, stepped in one
+    jitted ``scan`` over the horizon (uniform random actions; resets excluded)."""
+    from envs import make
+
+    env = make(env_name) if env_name == "four_rooms" else make(env_name, physics=physics)
+    s0 = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))
+
+    def roll(s, key):
+        def body(s, k):
+            a = jax.random.uniform(k, (n, env.act_dim), minval=-1.0, maxval=1.0)
+            s = jax.vmap(env.step)(s, a)
+            return s, None
+
+        return jax.lax.scan(body, s, jax.random.split(key, env.horizon))[0]
+
+    fn = jax.jit(roll)
+    t0 = time.perf_counter()
+    compiled = fn.lower(s0, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(s0, jax.random.PRNGKey(1)))  # warm-up
+    times = []
+    for i in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(s0, jax.random.PRNGKey(2 + i)))
+        times.append(time.perf_counter() - t)
+    dt = statistics.median(times)
+    return {"env": env_name, "physics": physics if env_name != "four_rooms" else "jnp", "n_envs": n,
+            "compile_s": round(compile_s, 2), "horizon_s": round(dt, 4),
+            "env_steps_per_s": round(n * env.horizon / dt, 1)}
+
+
+def env_main(env_names: list[str], physics: list[str], ns: list[int], out: str | None, repeats: int) -> list[dict]:
+    rows = []
+    cols = ["env", "physics", "n_envs", "compile_s", "env_steps_per_s"]
+    print("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols), flush=True)
+    for name in env_names:
+        for ph in (physics if name != "four_rooms" else ["jnp"]):
+            for n in ns:
+                r = env_steps_one(name, ph, n, repeats)
+                rows.append(r)
+                print("| " + " | ".join(str(r[c]) for c in cols) + " |", flush=True)
+    if out:
+        with open(out, "w") as f:
+            json.dump({"machine": machine(), "rows": rows}, f, indent=2)
+    return rows

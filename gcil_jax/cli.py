@@ -106,8 +106,12 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
     t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
     t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
+    t.add_argument("--action-l2", type=_nonneg, default=None,
+                   help=f"weight of the actor's action penalty mean(pi^2) (default {d.action_l2}; OpenAI baselines' HER uses 1.0)")
     t.add_argument("--polyak-per-update", action=argparse.BooleanOptionalAction, default=None,
                    help="average the targets after every update instead of once per cycle")
+    t.add_argument("--buffer-episodes", type=_positive_int, default=None,
+                   help="replay capacity in episodes per seed (default: 1e6 transitions' worth)")
     t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
     t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
@@ -148,13 +152,18 @@ def parser() -> argparse.ArgumentParser:
                         "fetch_pick_and_place (0.4, 0.2), fetch_stack_two (0.1, 0)")
 
     b = sub.add_parser("bench", help="throughput of the fused chunk (compile time, updates/s, env steps/s)")
-    b.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
+    b.add_argument("--env", default="four_rooms", help="task (default four_rooms)")
     b.add_argument("--algo", default="her,bc_her,goalgail", help="comma-separated methods (default her,bc_her,goalgail)")
     b.add_argument("--seeds", default="1,5", help="comma-separated seed counts (default 1,5)")
     b.add_argument("--schedule", choices=sorted(SCHEDULES), default="paper", help="schedule preset (default paper: batch 256 + 96 expert)")
     b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--out", default=None, help="also write the rows to this JSON file")
+    b.add_argument("--env-steps", action="store_true",
+                   help="measure the environments alone instead: env steps/s of --n-envs parallel episodes per "
+                        "task (--env, comma-separated or 'all') and --physics backend")
+    b.add_argument("--physics", default="mujoco,mjx", help="with --env-steps: backends (default mujoco,mjx)")
+    b.add_argument("--n-envs", default="1,64,512", help="with --env-steps: parallel envs (default 1,64,512)")
 
     pl = sub.add_parser("plot", help="figures from a run directory")
     pl.add_argument("what", choices=("coverage", "disc", "curve"),
@@ -248,20 +257,37 @@ def cmd_demos(a) -> int:
     return 0
 
 
+def _int_list(s: str, flag: str) -> list[int]:
+    try:
+        v = [int(x) for x in s.split(",") if x]
+    except ValueError:
+        raise ValueError(f"{flag} must be comma-separated integers, got {s!r}") from None
+    if not v or min(v) < 1:
+        raise ValueError(f"{flag} must be >= 1")
+    return v
+
+
 def cmd_bench(a) -> int:
     from gcil_jax import bench
+
+    names = _env_names() if a.env == "all" else [x for x in a.env.split(",") if x]
+    bad = [x for x in names if x not in _env_names()]
+    if bad or not names:
+        raise ValueError(f"unknown env {(bad or [a.env])[0]!r}; choose from {', '.join(_env_names())} or all")
+    if a.env_steps:
+        phys = [x for x in a.physics.split(",") if x]
+        if not phys or any(x not in ("mjx", "mujoco") for x in phys):
+            raise ValueError(f"--physics must list mjx and/or mujoco, got {a.physics!r}")
+        bench.env_main(names, phys, _int_list(a.n_envs, "--n-envs"), a.out, a.repeats)
+        return 0
+    if len(names) != 1:
+        raise ValueError("the chunk benchmark takes one --env")
 
     algos = [x for x in a.algo.split(",") if x]
     bad = [x for x in algos if x not in ALGOS]
     if bad:
         raise ValueError(f"unknown algo {bad[0]!r}; choose from {', '.join(ALGOS)}")
-    try:
-        seeds = [int(x) for x in a.seeds.split(",")]
-    except ValueError:
-        raise ValueError(f"--seeds must be comma-separated integers, got {a.seeds!r}") from None
-    if not seeds or min(seeds) < 1:
-        raise ValueError("--seeds must be >= 1")
-    bench.main(a.env, algos, seeds, a.schedule, a.out, a.repeats, a.cycles)
+    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles)
     return 0
 
 

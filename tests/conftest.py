@@ -1,7 +1,18 @@
 import dataclasses
+import os
+import tempfile
 
 import gcil_jax  # noqa: F401  (sets XLA_FLAGS before jax is imported)
+import jax
 import pytest
+
+# Many tests compile the same tiny programs: share compiled executables through JAX's
+# persistent cache (one fresh directory per session; subprocesses inherit it).
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="gcil-jax-xla-cache-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                  float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 from gcil_jax.config import Config
 

@@ -118,7 +118,8 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
                "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",
-               "--n-demos", "3", "--total-steps", "2400", "--out", str(out), "--tensorboard", "--no-progress"])
+               "--n-demos", "3", "--total-steps", "2400", "--out", str(out), "--tensorboard", "--no-progress",
+               "--buffer-episodes", "8"])
     assert rc == 0
     for name in ("config.json", "metrics.csv", "metrics.jsonl", "coverage.png", "checkpoints"):
         assert (out / name).exists(), name
@@ -145,7 +146,8 @@ def test_cli_suboptimal_demos_and_plots(tmp_path, capsys):
     run_dir = tmp_path / "run"
     assert main(["train", "--algo", "goalgail", "--demos", str(out), "--hidden", "16,16", "--n-envs", "2",
                  "--updates-per-cycle", "2", "--disc-updates-per-cycle", "2", "--cycles-per-chunk", "1",
-                 "--chunks-per-iter", "1", "--total-steps", "600", "--out", str(run_dir), "--no-progress"]) == 0
+                 "--chunks-per-iter", "1", "--total-steps", "600", "--out", str(run_dir), "--no-progress",
+                 "--buffer-episodes", "8"]) == 0
     for what in ("coverage", "disc", "curve"):
         capsys.readouterr()
         assert main(["plot", what, str(run_dir)]) == 0

@@ -21,7 +21,8 @@ def test_steps_like_the_task_and_rewards_vectorise(name):
     goal = np.asarray(task.eval_goals()[0])
     obs, _ = env.reset(seed=0, options={"goal": goal})
     np.testing.assert_allclose(obs["desired_goal"], goal)
-    s = task.reset_to(jax.random.PRNGKey(0), jnp.asarray(goal))
+    s = env._state  # the adapter's start state (its key comes from the seeded np_random)
+    np.testing.assert_allclose(obs["observation"], np.asarray(s.obs))
     rng = np.random.default_rng(0)
     for _ in range(5):
         a = rng.uniform(-1, 1, task.act_dim).astype(np.float32)

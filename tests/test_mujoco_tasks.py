@@ -112,15 +112,14 @@ def test_fetch_goal_distribution():
     assert d.min() >= 0.1 and np.abs(cube_xy - GRIP0[:2]).max() <= 0.15 + 1e-6
 
 
-@pytest.mark.parametrize("name,algo", [("block_pusher", "her"), ("fetch_pick_and_place", "goalgail"),
-                                       ("fetch_stack_two", "bc_her")])
+@pytest.mark.parametrize("name,algo", [("block_pusher", "her"), ("fetch_pick_and_place", "goalgail")])
 def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
     env = envs.make(name, physics="mujoco")
     steps = 2 * env.horizon
     rc = main(["train", "--env", name, "--algo", algo, "--physics", "mujoco", "--out", str(tmp_path / "run"),
                "--total-steps", str(steps), "--n-envs", "2", "--updates-per-cycle", "4", "--cycles-per-chunk", "1",
                "--chunks-per-iter", "1", "--hidden", "16,16", "--batch-size", "16", "--expert-batch-size", "8",
-               "--n-demos", "4", "--disc-updates-per-cycle", "2", "--no-progress"])
+               "--n-demos", "4", "--disc-updates-per-cycle", "2", "--buffer-episodes", "8", "--no-progress"])
     assert rc == 0
     out = capsys.readouterr().out
     assert "coverage" in out

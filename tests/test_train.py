@@ -75,7 +75,8 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     out = tmp_path / "run"
     args = [sys.executable, "-m", "gcil_jax.cli", "train", "--algo", "her", "--hidden", "16,16",
             "--n-envs", "2", "--updates-per-cycle", "2", "--cycles-per-chunk", "2", "--chunks-per-iter", "2",
-            "--batch-size", "16", "--total-steps", str(40 * 2400), "--out", str(out), "--no-progress"]
+            "--batch-size", "16", "--total-steps", str(40 * 2400), "--out", str(out), "--no-progress",
+            "--buffer-episodes", "8"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     t0 = time.time()
