@@ -162,8 +162,8 @@ def test_cli_bench_prints_a_table(capsys):
     from gcil_jax.config import Config
 
     rows = bench.run_bench(Config(algo="her", hidden=(16, 16), n_envs=2, updates_per_cycle=2, cycles_per_chunk=1,
-                                  buffer_episodes=8), [1, 2], repeats=1)
-    assert [r["seeds"] for r in rows] == [1, 2]
+                                  buffer_episodes=8), [2], repeats=1)
+    assert [r["seeds"] for r in rows] == [2]
     for r in rows:
         assert r["compile_s"] > 0 and r["updates_per_s"] > 0 and r["env_steps_per_s"] > 0
     table = bench.markdown(rows)

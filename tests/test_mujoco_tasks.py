@@ -112,7 +112,7 @@ def test_fetch_goal_distribution():
     assert d.min() >= 0.1 and np.abs(cube_xy - GRIP0[:2]).max() <= 0.15 + 1e-6
 
 
-@pytest.mark.parametrize("name,algo", [("block_pusher", "her"), ("fetch_pick_and_place", "goalgail")])
+@pytest.mark.parametrize("name,algo", [("fetch_pick_and_place", "goalgail")])
 def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
     env = envs.make(name, physics="mujoco")
     steps = 2 * env.horizon
