@@ -167,7 +167,7 @@ def test_cli_bench_prints_a_table(capsys):
     for r in rows:
         assert r["compile_s"] > 0 and r["updates_per_s"] > 0 and r["env_steps_per_s"] > 0
     table = bench.markdown(rows)
-    assert table.count("\n") == 3 and "updates_per_s" in table
+    assert table.count("\n") == 2 and "updates_per_s" in table  # header, rule, one row
 
 
 @pytest.mark.parametrize("n", [3, 4, 5])
