@@ -1,5 +1,4 @@
 """The Gymnasium adapter: a valid goal-env for every task, same dynamics as the trainer."""
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
