@@ -42,12 +42,10 @@ class Physics:
         m = self.model
         self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
         self.n_substeps = int(n_substeps)
-        self.dt = m.opt.timestep * self.n_substeps
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         nstate = mujoco.mj_stateSize(m, self._spec)
         if nstate != 1 + self.nq + self.nv:  # time, qpos, qvel: no act, mocap or plugin state
             raise ValueError("Physics supports models whose full state is (time, qpos, qvel) only")
-        self.qpos0 = np.asarray(m.qpos0, np.float32)
         if backend == "mjx":
             from mujoco import mjx
 
