@@ -19,7 +19,63 @@ from gcil_jax.demos import generate
 from gcil_jax.train import make_train
 
 
-def bench_one(cfg: Config, repeats: int = 3) -> dict:
+def _flops(fn, *args) -> float:
+    """XLA's cost-analysis FLOP count of ``fn(*args)`` compiled alone (no loops inside, so
+    nothing is undercounted: XLA counts a loop body once, whatever its trip count)."""
+    ca = jax.jit(fn).lower(*args).compile().cost_analysis()
+    ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+    return float(ca.get("flops", 0.0))
+
+
+def chunk_flops(cfg: Config, env, fns, learner) -> float:
+    """FLOPs of one chunk for one seed (seeds multiply it): cycles x (policy updates + discriminator updates +
+    the rollout's policy forward passes). The environment's own arithmetic (and C MuJoCo
+    behind a callback) is not counted."""
+    one = jax.tree.map(lambda x: x[0], learner)
+    key = jax.random.PRNGKey(0)
+    per_cycle = cfg.updates_per_cycle * _flops(fns.update_one, one, key)
+    if cfg.uses_disc and cfg.disc_updates_per_cycle:
+        per_cycle += cfg.disc_updates_per_cycle * _flops(fns.disc_update_one, one, key)
+    if cfg.uses_env:
+        n = cfg.n_envs * env.horizon
+        per_cycle += _flops(fns.policy, one, jnp.zeros((n, env.obs_dim)), jnp.zeros((n, env.goal_dim)))
+    return per_cycle * cfg.cycles_per_chunk
+
+
+_PEAK: dict = {}
+
+
+def matmul_peak(batch: int, width: int, steps: int = 512, repeats: int = 5) -> float:
+    """This machine's dense-matmul rate (FLOP/s) at one layer's size: a jitted scan of
+    ``steps`` dependent (batch x width) @ (width x width) float32 products (an orthogonal
+    matrix, so values stay bounded), median of ``repeats`` timed calls after a warm-up."""
+    if (batch, width) in _PEAK:
+        return _PEAK[(batch, width)]
+    w, _ = jnp.linalg.qr(jax.random.normal(jax.random.PRNGKey(0), (width, width)))
+    x = jax.random.normal(jax.random.PRNGKey(1), (batch, width))
+    fn = jax.jit(lambda x, w: jax.lax.scan(lambda c, _: (c @ w, None), x, None, length=steps)[0])
+    jax.block_until_ready(fn(x, w))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(x, w))
+        times.append(time.perf_counter() - t)
+    _PEAK[(batch, width)] = 2.0 * batch * width * width * steps / statistics.median(times)
+    return _PEAK[(batch, width)]
+
+
+def _rss_mib() -> float:
+    import resource
+    import sys
+
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / (1024 * 1024) if sys.platform == "darwin" else r / 1024  # bytes on macOS, KiB on Linux
+
+
+_FLOPS: dict = {}
+
+
+def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
     env = make_env(cfg)
     demos = generate(env, cfg.n_demos, seed=cfg.demo_seed) if cfg.uses_demos else None
     fns = make_train(cfg, env, demos)
@@ -28,6 +84,12 @@ def bench_one(cfg: Config, repeats: int = 3) -> dict:
     t0 = time.perf_counter()
     compiled = fns.chunk.lower(learner).compile()
     compile_s = time.perf_counter() - t0
+    mem = compiled.memory_analysis()
+    if flops:  # per seed, the same for every seed count: counted once per configuration
+        k = dataclasses.replace(cfg, seeds=1)
+        if k not in _FLOPS:
+            _FLOPS[k] = chunk_flops(cfg, env, fns, learner)
+        fl = _FLOPS[k] * cfg.seeds
     learner, _ = compiled(learner)  # warm-up
     jax.block_until_ready(learner)
     times = []
@@ -40,24 +102,39 @@ def bench_one(cfg: Config, repeats: int = 3) -> dict:
     upd = cfg.cycles_per_chunk * cfg.updates_per_cycle * cfg.seeds
     steps = cfg.cycles_per_chunk * (cfg.n_envs * env.horizon if cfg.uses_env else 0) * cfg.seeds
     disc = cfg.cycles_per_chunk * cfg.disc_updates_per_cycle * cfg.seeds if cfg.uses_disc else 0
-    return {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "n_envs": cfg.n_envs,
-            "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
-            "updates_per_cycle": cfg.updates_per_cycle,
-            "disc_updates_per_cycle": cfg.disc_updates_per_cycle if cfg.uses_disc else 0,
-            "compile_s": round(compile_s, 2), "chunk_s": round(dt, 3),
-            "updates_per_s": round(upd / dt, 1), "disc_updates_per_s": round(disc / dt, 1),
-            "env_steps_per_s": round(steps / dt, 1)}
+    row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "n_envs": cfg.n_envs,
+           "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
+           "hidden": "x".join(map(str, cfg.hidden)),
+           "updates_per_cycle": cfg.updates_per_cycle,
+           "disc_updates_per_cycle": cfg.disc_updates_per_cycle if cfg.uses_disc else 0,
+           "compile_s": round(compile_s, 2), "chunk_s": round(dt, 3),
+           "updates_per_s": round(upd / dt, 1), "disc_updates_per_s": round(disc / dt, 1),
+           "env_steps_per_s": round(steps / dt, 1)}
+    if flops:
+        peak = matmul_peak(cfg.batch_size, max(cfg.hidden))
+        row.update(gflop_per_chunk=round(fl / 1e9, 3), gflops=round(fl / dt / 1e9, 2),
+                   peak_gflops=round(peak / 1e9, 2), peak_frac=round(fl / dt / peak, 3))
+    # device memory of the compiled chunk: arguments (learner, replay) + outputs + scratch,
+    # less what donation aliases; and the process's peak resident set so far
+    dev = mem.argument_size_in_bytes + mem.output_size_in_bytes - mem.alias_size_in_bytes + mem.temp_size_in_bytes
+    row.update(mem_mib=round(dev / 2**20, 1), temp_mib=round(mem.temp_size_in_bytes / 2**20, 1),
+               rss_peak_mib=round(_rss_mib(), 1))
+    return row
 
 
-def run_bench(cfg: Config, seeds: list[int], repeats: int = 3) -> list[dict]:
-    return [bench_one(dataclasses.replace(cfg, seeds=s), repeats) for s in seeds]
+def run_bench(cfg: Config, seeds: list[int], repeats: int = 3, flops: bool = True) -> list[dict]:
+    return [bench_one(dataclasses.replace(cfg, seeds=s), repeats, flops) for s in seeds]
 
 
-def markdown(rows: list[dict]) -> str:
-    cols = ["algo", "seeds", "n_envs", "batch", "updates_per_cycle", "disc_updates_per_cycle", "compile_s",
-            "updates_per_s", "disc_updates_per_s", "env_steps_per_s"]
+COLS = ["algo", "seeds", "n_envs", "batch", "hidden", "updates_per_cycle", "disc_updates_per_cycle", "compile_s",
+        "updates_per_s", "disc_updates_per_s", "env_steps_per_s", "gflops", "peak_gflops", "peak_frac",
+        "mem_mib", "rss_peak_mib"]
+
+
+def markdown(rows: list[dict], cols: list[str] | None = None) -> str:
+    cols = [c for c in (cols or COLS) if any(c in r for r in rows)]
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    out += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
+    out += ["| " + " | ".join(str(r.get(c, "")) for c in cols) + " |" for r in rows]
     return "\n".join(out)
 
 
@@ -68,19 +145,44 @@ def machine() -> str:
 
 
 def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str | None, repeats: int,
-         cycles: int) -> list[dict]:
+         cycles: int, scale_envs: list[int] | None = None, flops: bool = True) -> dict:
+    """The chunk table (each method x seed count), then the scaling curve over parallel envs
+    (first method, one seed, one cycle per chunk). ``out``: JSON path; a Markdown twin is
+    written next to it."""
+    import os
+
+    t_start = time.perf_counter()
     rows = []
     for algo in algos:
         cfg = with_schedule(Config(env=env, algo=algo), schedule)
         cfg = dataclasses.replace(cfg, cycles_per_chunk=cycles).validate()
-        rows += run_bench(cfg, seeds, repeats)
+        rows += run_bench(cfg, seeds, repeats, flops)
         print(markdown(rows[-len(seeds):]), flush=True)
-    text = f"machine: {machine()}\nschedule: {schedule}, {cycles} cycles per timed chunk, median of {repeats}\n\n{markdown(rows)}"
+    scaling = []
+    for n in scale_envs or []:
+        cfg = with_schedule(Config(env=env, algo=algos[0]), schedule)
+        cfg = dataclasses.replace(cfg, n_envs=n, cycles_per_chunk=1, seeds=1).validate()
+        scaling.append(bench_one(cfg, repeats, flops=False))
+        r = scaling[-1]
+        print(f"n_envs {n:5d}: {r['env_steps_per_s']:>12,.0f} env steps/s, {r['updates_per_s']:>8,.0f} updates/s, "
+              f"compile {r['compile_s']} s, {r['mem_mib']} MiB", flush=True)
+    head = (f"machine: {machine()}\nenv: {env}, schedule: {schedule}, {cycles} cycles per timed chunk, "
+            f"median of {repeats} after a warm-up; total {time.perf_counter() - t_start:.0f} s")
+    text = head + "\n\n" + markdown(rows)
+    if scaling:
+        text += (f"\n\nScaling over parallel envs ({algos[0]}, 1 seed, 1 cycle of {scaling[0]['updates_per_cycle']} "
+                 "updates per chunk):\n\n" + markdown(scaling, ["n_envs", "compile_s", "chunk_s", "env_steps_per_s",
+                                                                 "updates_per_s", "mem_mib", "rss_peak_mib"]))
     print("\n" + text)
+    res = {"machine": machine(), "env": env, "schedule": schedule, "cycles": cycles, "repeats": repeats,
+           "rows": rows, "scaling_envs": scaling}
     if out:
+        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
         with open(out, "w") as f:
-            json.dump({"machine": machine(), "schedule": schedule, "rows": rows}, f, indent=2)
-    return rows
+            json.dump(res, f, indent=2)
+        with open(os.path.splitext(out)[0] + ".md", "w") as f:
+            f.write(text + "\n")
+    return res
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | demos | plot | bench``."""
+"""Command line: ``gcil-jax train | eval | demos | plot | bench | experiment``."""
 from __future__ import annotations
 
 import argparse
@@ -8,12 +8,10 @@ import os
 import sys
 import time
 
-from gcil_jax.config import ALGOS, DISC_INPUTS, PHYSICS, REWARD_MIXES, SCHEDULES, Config, with_schedule
+from gcil_jax.config import ALGOS, DISC_INPUTS, PHYSICS, LR_DECAYS, REWARD_MIXES, SCHEDULES, Config, with_schedule
 
 _SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
-SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
-              "fetch_stack_two": (0.1, 0.0)}
 
 
 def _positive_int(s: str) -> int:
@@ -64,7 +62,7 @@ def _env_names():
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), "
@@ -105,6 +103,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
     t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
     t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
+    t.add_argument("--lr-decay", choices=LR_DECAYS, default=None,
+                   help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay})")
+    t.add_argument("--lr-final", type=_prob, default=None, help=f"final learning rate as a fraction of the initial (default {d.lr_final})")
     t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
     t.add_argument("--action-l2", type=_nonneg, default=None,
                    help=f"weight of the actor's action penalty mean(pi^2) (default {d.action_l2}; OpenAI baselines' HER uses 1.0)")
@@ -151,19 +152,31 @@ def parser() -> argparse.ArgumentParser:
                    help="use the paper's (eps, sigma) for the task: four_rooms (0.4, 1.5), block_pusher (0.5, 0.3), "
                         "fetch_pick_and_place (0.4, 0.2), fetch_stack_two (0.1, 0)")
 
-    b = sub.add_parser("bench", help="throughput of the fused chunk (compile time, updates/s, env steps/s)")
+    b = sub.add_parser("bench", help="throughput of the fused chunk (compile time, updates/s, env steps/s, FLOP/s, memory, scaling)",
+                       description="Times the fused chunk per method and seed count: compile time, updates/s, env steps/s, "
+                                   "achieved FLOP/s (XLA cost analysis) as a fraction of this machine's measured matmul rate at "
+                                   "the same layer size, memory; then the scaling curve over parallel envs. Medians of --repeats "
+                                   "timed calls after a warm-up. Or, with --env-steps, the environments alone.")
     b.add_argument("--env", default="four_rooms", help="task (default four_rooms)")
-    b.add_argument("--algo", default="her,bc_her,goalgail", help="comma-separated methods (default her,bc_her,goalgail)")
-    b.add_argument("--seeds", default="1,5", help="comma-separated seed counts (default 1,5)")
-    b.add_argument("--schedule", choices=sorted(SCHEDULES), default="paper", help="schedule preset (default paper: batch 256 + 96 expert)")
+    b.add_argument("--algo", default="goalgail,her", help="comma-separated methods (default goalgail,her)")
+    b.add_argument("--seeds", default="1,5,10", help="comma-separated seed counts (default 1,5,10)")
+    b.add_argument("--schedule", choices=sorted(SCHEDULES), default="fast",
+                   help="schedule preset (default fast, the training default; paper: 2x256, 1 env, 200 + 100 updates per cycle)")
     b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
-    b.add_argument("--out", default=None, help="also write the rows to this JSON file")
+    b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
+                   help="parallel-env counts for the scaling curve of the first method; '' to skip (default 1,4,16,64,256,1024,4096)")
+    b.add_argument("--no-flops", action="store_true", help="skip the FLOP count and the matmul-peak measurement")
+    b.add_argument("--out", default=None, help="also write the rows to this JSON file and a Markdown table next to it")
     b.add_argument("--env-steps", action="store_true",
                    help="measure the environments alone instead: env steps/s of --n-envs parallel episodes per "
                         "task (--env, comma-separated or 'all') and --physics backend")
     b.add_argument("--physics", default="mujoco,mjx", help="with --env-steps: backends (default mujoco,mjx)")
     b.add_argument("--n-envs", default="1,64,512", help="with --env-steps: parallel envs (default 1,64,512)")
+
+    x = sub.add_parser("experiment", help="reproduce one of the paper's figures (python -m experiments.figures)",
+                       add_help=False)
+    x.add_argument("args", nargs=argparse.REMAINDER, help="NAME [--env E] [--quick] ...; see gcil-jax experiment --help")
 
     pl = sub.add_parser("plot", help="figures from a run directory")
     pl.add_argument("what", choices=("coverage", "disc", "curve"),
@@ -243,7 +256,7 @@ def cmd_demos(a) -> int:
     from gcil_jax import demos as dm
 
     env = envs.make(a.env)
-    e, sig = SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
+    e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig
     eps = dm.generate(env, a.n, seed=a.seed, eps=e, sigma=sig)
@@ -287,7 +300,9 @@ def cmd_bench(a) -> int:
     bad = [x for x in algos if x not in ALGOS]
     if bad:
         raise ValueError(f"unknown algo {bad[0]!r}; choose from {', '.join(ALGOS)}")
-    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles)
+    scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
+    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles, scale,
+               flops=not a.no_flops)
     return 0
 
 
@@ -301,13 +316,25 @@ def cmd_plot(a) -> int:
     return 0
 
 
+def cmd_experiment(a) -> int:
+    from experiments import figures
+
+    return figures.main(a.args)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["experiment"]:  # everything after it, --help included, goes to experiments.figures
+        from experiments import figures
+
+        return figures.main(argv[1:])
     a = parser().parse_args(argv)
     from gcil_jax.demos import DemoFileError
     from gcil_jax.driver import TrainingError
 
     try:
-        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench}[a.cmd](a)
+        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
+                "experiment": cmd_experiment}[a.cmd](a)
     except (ValueError, DemoFileError, TrainingError, FileNotFoundError) as e:
         print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
         return 1

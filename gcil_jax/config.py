@@ -20,6 +20,7 @@ BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need ex
 DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
 PHYSICS = ("auto", "mjx", "mujoco")
+LR_DECAYS = ("none", "linear", "cosine")
 
 SCHEDULES: dict[str, dict] = {
     # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
@@ -53,6 +54,8 @@ class Config:
     hidden: tuple[int, ...] = (64, 64)
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
+    lr_decay: str = "none"  # actor/critic learning rates over the run: none, linear or cosine to lr_final
+    lr_final: float = 0.0  # final learning rate as a fraction of the initial one
     polyak: float = 0.95
     polyak_per_update: bool = False  # False: once per cycle (the authors' code)
     batch_size: int = 256
@@ -146,6 +149,10 @@ class Config:
                 raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
         if self.physics not in PHYSICS:
             raise ValueError(f"unknown physics {self.physics!r}; choose from {', '.join(PHYSICS)}")
+        if self.lr_decay not in LR_DECAYS:
+            raise ValueError(f"unknown lr-decay {self.lr_decay!r}; choose from {', '.join(LR_DECAYS)}")
+        if not 0.0 <= self.lr_final <= 1.0:
+            raise ValueError(f"lr-final must be in [0, 1], got {self.lr_final}")
         if self.disc_input not in DISC_INPUTS:
             raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
         if self.reward_mix not in REWARD_MIXES:

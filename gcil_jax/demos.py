@@ -56,6 +56,11 @@ def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Ar
     return Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length), any_succ
 
 
+# The paper's sub-optimal experts per task, (eps, sigma): REFERENCE.md.
+SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
+              "fetch_stack_two": (0.1, 0.0)}
+
+
 def noisy_expert(env: GoalEnv, eps: float = 0.0, sigma: float = 0.0):
     """The scripted expert, batched; with probability ``eps`` a uniform random action,
     else the expert action plus ``N(0, sigma^2)``, clipped to ``[-1, 1]``."""

@@ -28,6 +28,7 @@ from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
 from gcil_jax import demos as dm
 from gcil_jax.config import Config, make_env
+from gcil_jax import train as train_lib
 from gcil_jax.train import make_train
 
 
@@ -44,8 +45,7 @@ class RunResult:
 
 def steps_per_iter(cfg: Config, env) -> int:
     """Env steps per iteration (gradient updates for algo=bc)."""
-    cycles = cfg.cycles_per_chunk * cfg.chunks_per_iter
-    return cycles * (cfg.n_envs * env.horizon if cfg.uses_env else cfg.updates_per_cycle)
+    return train_lib.steps_per_iter(cfg, env)
 
 
 def load_demos(cfg: Config, env):

@@ -72,21 +72,25 @@ def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, **_) -> str:
     return out
 
 
-def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -> str:
-    """``sigmoid(D(s, ., g))`` over the Four Rooms map for one goal (paper Figure 6).  For
-    (s,s',g) and (s,a,g) inputs, D is averaged over eight 0.2-long moves from s."""
+def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
+    """``sigmoid(D(s, ., g))`` on an ``n x n`` grid over the Four Rooms map for one goal; for
+    (s,s',g) and (s,a,g) inputs D is averaged over eight 0.2-long moves from s.  Returns
+    (config, goal, grid xs, values with NaN inside walls)."""
     import jax
     import jax.numpy as jnp
 
+    from envs import four_rooms as fr
     from gcil_jax.driver import restore_run
 
     cfg, env, fns, learner, meta = restore_run(run_dir)
     _require_four_rooms(cfg)
     if not cfg.uses_disc:
         raise ValueError(f"run {run_dir!r} ({cfg.algo}) has no discriminator; use a gail or goalgail run")
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     one = jax.tree.map(lambda x: x[seed_index], learner)
     g = np.asarray(goal if goal is not None else (-17.0, -17.0), np.float32)
-    xs = np.linspace(-19.5, 3.5, 93, dtype=np.float32)
+    xs = np.linspace(-19.5, 3.5, n, dtype=np.float32)
     X, Y = np.meshgrid(xs, xs)
     s = np.stack([X.ravel(), Y.ravel()], -1)
     ang = np.linspace(0, 2 * np.pi, 8, endpoint=False)
@@ -98,11 +102,15 @@ def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -
                                jnp.broadcast_to(jnp.asarray(g), s.shape))
         vals.append(np.asarray(jax.nn.sigmoid(logit)))
     v = np.mean(vals, 0).reshape(X.shape)
-    from envs import four_rooms as fr
-
     v = np.where(np.asarray(fr.in_wall(jnp.asarray(s))).reshape(X.shape), np.nan, v)
+    return cfg, g, xs, v
+
+
+def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -> str:
+    """``sigmoid(D(s, ., g))`` over the Four Rooms map for one goal (paper Figure 6)."""
+    cfg, g, xs, v = disc_grid(run_dir, goal, seed_index)
     fig, ax = plt.subplots(figsize=(5.5, 5))
-    im = ax.imshow(v, origin="lower", extent=(-19.5, 3.5, -19.5, 3.5), cmap="viridis")
+    im = ax.imshow(v, origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="viridis")
     _four_rooms_axes(ax)
     ax.plot(*g, marker="X", color="red", ms=12, mec="w")
     fig.colorbar(im, ax=ax, label="sigmoid D(s, ., g)")

@@ -58,12 +58,35 @@ class TrainFns(NamedTuple):
     nets: Nets
     chunk_one: Callable  # unjitted single-seed chunk (benchmarks)
     update_one: Callable  # unjitted single-seed update (benchmarks, tests)
+    disc_update_one: Callable  # unjitted single-seed discriminator update (benchmarks)
     reward: Callable  # (single-seed learner, batch) -> (reward, done)
 
 
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
     cap = cfg.buffer_episodes or max(1, 1_000_000 // env.horizon)
     return max(cap, cfg.n_envs)
+
+
+def steps_per_iter(cfg: Config, env: GoalEnv) -> int:
+    """Env steps per iteration (gradient updates for algo=bc)."""
+    cycles = cfg.cycles_per_chunk * cfg.chunks_per_iter
+    return cycles * (cfg.n_envs * env.horizon if cfg.uses_env else cfg.updates_per_cycle)
+
+
+def total_updates(cfg: Config, env: GoalEnv) -> int:
+    """Policy updates over the whole run (whole iterations, as the driver runs them)."""
+    n_iters = max(1, -(-cfg.total_steps // steps_per_iter(cfg, env)))
+    return n_iters * cfg.cycles_per_chunk * cfg.chunks_per_iter * cfg.updates_per_cycle
+
+
+def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
+    """Constant ``lr``, or a linear / cosine decay to ``lr * lr_final`` over the run's updates."""
+    if cfg.lr_decay == "none":
+        return lr
+    n = total_updates(cfg, env)
+    if cfg.lr_decay == "linear":
+        return optax.linear_schedule(lr, lr * cfg.lr_final, n)
+    return optax.cosine_decay_schedule(lr, n, alpha=cfg.lr_final)
 
 
 def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns:
@@ -74,8 +97,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     nets = Nets(actor=lambda p, o, g: actor_mod.apply({"params": p}, o, g),
                 critic=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
                 norm_clip=cfg.norm_clip)
-    actor_tx = optax.adam(cfg.actor_lr)
-    critic_tx = optax.adam(cfg.critic_lr)
+    actor_tx = optax.adam(lr_schedule(cfg, env, cfg.actor_lr))
+    critic_tx = optax.adam(lr_schedule(cfg, env, cfg.critic_lr))
     disc_mod = Discriminator(hidden=cfg.disc_hidden)
     disc_apply = lambda p, x: disc_mod.apply({"params": p}, x)
     disc_tx = optax.adam(cfg.disc_lr)
@@ -260,5 +283,6 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         nets=nets,
         chunk_one=chunk_one,
         update_one=update,
+        disc_update_one=disc_update,
         reward=jax.jit(reward_fn),
     )

@@ -1,0 +1,327 @@
+"""The paper's figures, one command each, for every task.
+
+    python -m experiments.figures fig3 --env four_rooms --quick
+    gcil-jax experiment fig4 --env block_pusher --quick
+
+Figures (``NAME``):
+
+- ``fig3``: goalGAIL vs HER vs GAIL (paper Figure 3).
+- ``fig4``: expert relabeling on / off for BC, BC+HER and goalGAIL (Figure 4).
+- ``fig5``: sub-optimal (eps-greedy + Gaussian-noise) experts: goalGAIL and BC+HER on noisy
+  demos, HER as the floor (Figure 5).
+- ``fig2``: Four Rooms coverage maps of BC with and without expert relabeling (Figure 2;
+  reuses ``fig4``'s BC runs when they exist).
+- ``fig6``: Four Rooms discriminator D(s, g) heat map of a goalGAIL run (Figure 6; reuses
+  ``fig3``'s goalGAIL run when it exists).
+- ``disc_inputs``: discriminator on (s,g), (s,s',g), (s,a,g) with 6 / 12 / 20 demos (appendix).
+
+Each writes into ``--out`` (default ``results/figures/ENV/NAME[_quick]``): ``runs/LABEL/``
+(full run directories: an interrupted figure resumes where it stopped), ``curves.csv``,
+``curves.png`` (mean and one std over vmapped seeds against env steps, the authors' logged
+curves dashed where they exist), and ``summary.json`` / ``summary.md`` (command, machine,
+wall-clock, a table, and one line saying whether the paper's claim holds in this
+measurement).  ``python -m experiments.figures report`` gathers every summary into
+``docs/RESULTS.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import json
+import math
+import os
+import shlex
+import sys
+import time
+
+import numpy as np
+
+from experiments.compare import write
+from gcil_jax.config import Config, with_schedule
+from gcil_jax.demos import SUBOPTIMAL
+
+FIGURES = ("fig3", "fig4", "fig5", "fig2", "fig6", "disc_inputs")
+ENVS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")
+
+# budgets: (seeds, env steps) per task, quick and full
+BUDGET = {
+    "four_rooms": {"quick": (3, 480_000), "full": (5, 1_800_000)},
+    "block_pusher": {"quick": (2, 40_000), "full": (5, 650_000)},
+    "fetch_pick_and_place": {"quick": (2, 40_000), "full": (5, 1_200_000)},
+    "fetch_stack_two": {"quick": (2, 60_000), "full": (5, 1_200_000)},
+}
+
+
+def variants(name: str, env: str) -> list[tuple[str, dict]]:
+    """(label, Config overrides) for a curve figure."""
+    if name == "fig3":
+        return [("goalgail", dict(algo="goalgail")), ("her", dict(algo="her")), ("gail", dict(algo="gail"))]
+    if name == "fig4":
+        out = []
+        for algo in ("bc", "bc_her", "goalgail"):
+            out += [(f"{algo}_relabel", dict(algo=algo)), (f"{algo}_norelabel", dict(algo=algo, expert_relabel=False))]
+        return out
+    if name == "fig5":
+        eps, sigma = SUBOPTIMAL[env]
+        noisy = dict(demo_eps=eps, demo_sigma=sigma)
+        return [("goalgail_noisy", dict(algo="goalgail", **noisy)), ("bc_her_noisy", dict(algo="bc_her", **noisy)),
+                ("her", dict(algo="her"))]
+    if name == "disc_inputs":
+        return [(f"{inp}_{n}demos", dict(algo="goalgail", disc_input=inp, n_demos=n))
+                for n in (6, 12, 20) for inp in ("sg", "ssg", "sag")]
+    if name == "fig2":
+        return [("bc_relabel", dict(algo="bc")), ("bc_norelabel", dict(algo="bc", expert_relabel=False))]
+    if name == "fig6":
+        return [("goalgail", dict(algo="goalgail"))]
+    raise ValueError(f"unknown figure {name!r}; choose from {', '.join(FIGURES)}")
+
+
+def _rows(path: str) -> list[dict]:
+    if not os.path.exists(path):
+        return []
+    return [json.loads(x) for x in open(path) if x.strip()]
+
+
+def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
+    """Train ``cfg`` into ``run_dir``: skipped when complete, resumed when a checkpoint exists."""
+    from gcil_jax import train as train_lib
+    from gcil_jax.checkpoint import latest_step, manager
+    from gcil_jax.config import make_env
+    from gcil_jax.driver import run
+
+    n_iters = max(1, math.ceil(cfg.total_steps / train_lib.steps_per_iter(cfg, make_env(cfg))))
+    cfg_path = os.path.join(run_dir, "config.json")
+    same = os.path.exists(cfg_path) and Config.from_dict(json.load(open(cfg_path))) == cfg
+    rows = _rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
+    if rows and rows[-1]["iteration"] >= n_iters:
+        log(f"  {os.path.basename(run_dir)}: complete, reused")
+        return rows
+    resume = same and os.path.isdir(os.path.join(run_dir, "checkpoints")) and \
+        latest_step(manager(os.path.join(run_dir, "checkpoints"))) is not None
+    res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None)
+    if res.status != "done":
+        raise KeyboardInterrupt(f"{run_dir} interrupted; rerun the same command to resume")
+    return res.rows
+
+
+def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, schedule: str) -> Config:
+    s, t = BUDGET[env]["quick" if quick else "full"]
+    return dataclasses.replace(with_schedule(Config(env=env), schedule), seeds=seeds or s, total_steps=total_steps or t)
+
+
+def _bc_to_env_axis(rows: list[dict], cfg: Config, horizon: int) -> list[dict]:
+    """BC takes no env steps: put its curve on the env-step axis of the env methods with the
+    same update count (the schedule's updates per env step)."""
+    per_update = cfg.n_envs * horizon / cfg.updates_per_cycle
+    return [dict(r, env_steps=int(r["updates"] * per_update)) for r in rows]
+
+
+def final(rows: list[dict], k: int = 2) -> float:
+    """Mean coverage over the last ``k`` evaluations (all seeds)."""
+    return float(np.mean([r["coverage"] for r in rows[-k:]]))
+
+
+def area(rows: list[dict]) -> float:
+    """Mean coverage over all evaluations: higher = learns sooner."""
+    return float(np.mean([r["coverage"] for r in rows]))
+
+
+def claim(name: str, res: dict[str, list[dict]]) -> str:
+    """One line: does the paper's claim hold in this measurement (with the numbers)?"""
+    f = {k: final(v) for k, v in res.items()}
+    a = {k: area(v) for k, v in res.items()}
+    yes = lambda b: "holds" if b else "does not hold"  # noqa: E731
+    if name == "fig3":
+        ok = f["goalgail"] > f["her"] and f["goalgail"] > f["gail"]
+        return (f"goalGAIL beats HER and GAIL at the end of the budget: {yes(ok)} "
+                f"(final coverage goalGAIL {f['goalgail']:.2f}, HER {f['her']:.2f}, GAIL {f['gail']:.2f}).")
+    if name == "fig4":
+        parts, ok = [], True
+        for algo, key in (("bc", "final"), ("bc_her", "mean"), ("goalgail", "mean")):
+            on, off = (f if key == "final" else a)[f"{algo}_relabel"], (f if key == "final" else a)[f"{algo}_norelabel"]
+            ok &= on > off
+            parts.append(f"{algo} {key} {on:.2f} vs {off:.2f}")
+        return f"expert relabeling helps BC (final), BC+HER and goalGAIL (mean over the run): {yes(ok)} ({'; '.join(parts)})."
+    if name == "fig5":
+        ok = f["goalgail_noisy"] > f["bc_her_noisy"]
+        return (f"with a sub-optimal expert goalGAIL beats BC+HER: {yes(ok)} (final goalGAIL {f['goalgail_noisy']:.2f}, "
+                f"BC+HER {f['bc_her_noisy']:.2f}, HER without demos {f['her']:.2f}).")
+    if name == "disc_inputs":
+        parts, ok = [], True
+        for n in (6, 12, 20):
+            so, sa = max(f[f"sg_{n}demos"], f[f"ssg_{n}demos"]), f[f"sag_{n}demos"]
+            ok &= so >= sa - 0.05
+            parts.append(f"{n} demos: sg {f[f'sg_{n}demos']:.2f}, ssg {f[f'ssg_{n}demos']:.2f}, sag {sa:.2f}")
+        return f"a state-only discriminator does as well as (s,a,g) (within 0.05): {yes(ok)} ({'; '.join(parts)})."
+    if name == "fig2":
+        on, off = f["bc_relabel"], f["bc_norelabel"]
+        return f"BC with expert relabeling reaches more of the map: {yes(on > off)} (coverage {on:.2f} vs {off:.2f})."
+    raise ValueError(name)
+
+
+def machine() -> str:
+    from gcil_jax.bench import machine as m
+
+    return m()
+
+
+def _table(res: dict[str, list[dict]], n_cols: int = 6) -> str:
+    n = max(len(v) for v in res.values())
+    idx = sorted(set(int(round(i)) for i in np.linspace(0, n - 1, min(n, n_cols))))
+    xs = max(res.values(), key=len)
+    head = "| variant | " + " | ".join(f"{xs[i]['env_steps'] / 1000:g}k" for i in idx) + " | wall s |"
+    lines = [head, "|" + "---|" * (len(idx) + 2)]
+    for label, rows in res.items():
+        cells = []
+        for i in idx:
+            if i < len(rows):
+                cov = [v for k, v in rows[i].items() if k.startswith("coverage_seed")]
+                cells.append(f"{np.mean(cov):.2f} ± {np.std(cov):.2f}")
+            else:
+                cells.append("")
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {rows[-1]['wall_time']:.0f} |")
+    return "\n".join(lines)
+
+
+def run_figure(name: str, env: str, out: str, base: Config, command: str, log=print) -> dict:
+    from gcil_jax.config import make_env
+
+    if name in ("fig2", "fig6") and env != "four_rooms":
+        raise ValueError(f"{name} draws Four Rooms maps; it has no {env} version")
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    res: dict[str, list[dict]] = {}
+    horizon = make_env(base).horizon
+    reuse = {"fig2": "fig4", "fig6": "fig3"}.get(name)
+    run_dirs = {}
+    for label, kw in variants(name, env):
+        cfg = dataclasses.replace(base, **kw).validate()
+        run_dir = os.path.join(out, "runs", label)
+        if reuse:  # the sibling figure's identical run, when it has one
+            sib = os.path.join(os.path.dirname(out), os.path.basename(out).replace(name, reuse), "runs", label)
+            path = os.path.join(sib, "config.json")
+            if os.path.exists(path) and Config.from_dict(json.load(open(path))) == cfg:
+                run_dir = sib
+        log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} env steps -> {run_dir}")
+        t = time.perf_counter()
+        rows = run_variant(cfg, run_dir, log)
+        if cfg.algo == "bc":
+            rows = _bc_to_env_axis(rows, cfg, horizon)
+        res[label], run_dirs[label] = rows, run_dir
+        log(f"  {time.perf_counter() - t:.0f} s, final coverage {rows[-1]['coverage']:.3f}")
+    pics = []
+    if name == "fig6":
+        from gcil_jax.plots import plot_disc_map
+
+        pics.append(plot_disc_map(run_dirs["goalgail"], os.path.join(out, "disc_map.png")))
+        line = disc_claim(run_dirs["goalgail"])
+    elif name == "fig2":
+        from gcil_jax.plots import plot_coverage_map
+
+        for label in res:
+            pics.append(plot_coverage_map(run_dirs[label], os.path.join(out, f"coverage_map_{label}.png")))
+        line = claim(name, res)
+    else:
+        write(res, out, f"{name}: {env}, {base.seeds} seeds", env=env, reference=(name == "fig3"))
+        pics.append(os.path.join(out, "curves.png"))
+        line = claim(name, res)
+    wall = time.perf_counter() - t0
+    summary = {"figure": name, "env": env, "command": command, "machine": machine(), "wall_s": round(wall, 1),
+               "claim": line, "pngs": [os.path.relpath(p, out) for p in pics],
+               "final": {k: round(final(v), 4) for k, v in res.items()}, "table": _table(res)}
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write(summary_md(summary, out))
+    log(f"{name} ({env}): {line}  [{wall:.0f} s; {out}]")
+    return summary
+
+
+def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
+    """Figure 6's reading: D(s, g) is highest near the goal (and along the way there).
+    Measured as the mean sigmoid(D) within 3 of the goal against the free map's mean."""
+    from gcil_jax.plots import disc_grid
+
+    _, g, xs, v = disc_grid(run_dir, goal)
+    X, Y = np.meshgrid(xs, xs)
+    free = ~np.isnan(v)
+    near = free & (np.hypot(X - g[0], Y - g[1]) < 3.0)
+    dn, dm = float(v[near].mean()), float(v[free].mean())
+    return (f"D(s, g) is higher near the goal than over the map: {'holds' if dn > dm else 'does not hold'} "
+            f"(mean sigmoid D {dn:.2f} within 3 of goal ({g[0]:g}, {g[1]:g}) vs {dm:.2f} over the free map).")
+
+
+def summary_md(s: dict, out: str) -> str:
+    lines = [f"### {s['figure']} — {s['env']}", "", f"`{s['command']}`", "",
+             f"Machine: {s['machine']}; wall-clock {s['wall_s']:.0f} s (runs reused from a sibling figure are not re-timed).", ""]
+    lines += [f"![{s['figure']} {s['env']}]({p})" for p in s["pngs"]]
+    lines += ["", s["table"], "", f"**Claim:** {s['claim']}", ""]
+    return "\n".join(lines)
+
+
+def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
+    """Gather every ``summary.json`` under ``root`` into one Markdown page."""
+    paths = sorted(glob.glob(os.path.join(root, "*", "*", "summary.json")))
+    order = {n: i for i, n in enumerate(FIGURES)}
+    sums = sorted((json.load(open(p)) | {"_dir": os.path.dirname(p)} for p in paths),
+                  key=lambda s: (ENVS.index(s["env"]) if s["env"] in ENVS else 99, order.get(s["figure"], 99), s["_dir"]))
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    rel = lambda p, d: os.path.relpath(os.path.join(d, p), os.path.dirname(out) or ".")  # noqa: E731
+    lines = ["# Results: the paper's figures, measured", "",
+             "Generated by `python -m experiments.figures report` from `results/figures/*/*/summary.json`;",
+             "each section gives the command that produced it. Curves: mean and one standard deviation",
+             "over vmapped seeds; dashed lines are the authors' logged runs where they exist.", ""]
+    lines += ["| env | figure | claim |", "|---|---|---|"]
+    lines += [f"| {s['env']} | {s['figure']} | {s['claim']} |" for s in sums]
+    lines.append("")
+    for s in sums:
+        body = summary_md(dict(s, pngs=[rel(p, s["_dir"]) for p in s["pngs"]]), s["_dir"])
+        lines.append(body)
+    text = "\n".join(lines)
+    with open(out, "w") as f:
+        f.write(text)
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="experiments.figures", description="Reproduce one of the paper's figures.")
+    p.add_argument("name", choices=FIGURES + ("all", "report"), help="figure to run; all = every figure; report = write docs/RESULTS.md")
+    p.add_argument("--env", default="four_rooms", help=f"task, comma-separated, or all ({', '.join(ENVS)}); default four_rooms")
+    p.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
+    p.add_argument("--seeds", type=int, default=None, help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")
+    p.add_argument("--total-steps", type=int, default=None, help="env steps per run (default: per task, see BUDGET)")
+    p.add_argument("--schedule", choices=("fast", "paper"), default="fast", help="schedule preset (default fast)")
+    p.add_argument("--out", default=None, help="output folder (default results/figures/ENV/NAME[_quick])")
+    p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
+    a = p.parse_args(argv)
+    if a.name == "report":
+        print(f"wrote {report(a.root)}")
+        return 0
+    envs = ENVS if a.env == "all" else tuple(x for x in a.env.split(",") if x)
+    bad = [e for e in envs if e not in ENVS]
+    if bad or not envs:
+        p.error(f"unknown env {(bad or [a.env])[0]!r}; choose from {', '.join(ENVS)} or all")
+    if (a.seeds is not None and a.seeds < 1) or (a.total_steps is not None and a.total_steps < 1):
+        p.error("--seeds and --total-steps must be >= 1")
+    names = FIGURES if a.name == "all" else (a.name,)
+    if a.out and (len(names) > 1 or len(envs) > 1):
+        p.error("--out takes one figure and one env")
+    command = "python -m experiments.figures " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+    try:
+        for env in envs:
+            for name in names:
+                if name in ("fig2", "fig6") and env != "four_rooms":
+                    if a.name == "all" or len(envs) > 1:
+                        continue
+                    p.error(f"{name} draws Four Rooms maps; it has no {env} version")
+                out = a.out or os.path.join(a.root, env, name + ("_quick" if a.quick else ""))
+                run_figure(name, env, out, base_config(env, a.quick, a.seeds, a.total_steps, a.schedule), command)
+    except KeyboardInterrupt as e:
+        print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
