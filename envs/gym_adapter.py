@@ -43,14 +43,21 @@ class GoalEnvAdapter(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (task.act_dim,), np.float32)
         self._reset_to = jax.jit(task.reset_to)
         self._sample_goal = jax.jit(task.sample_goal)
-        self._step = jax.jit(task.step)
         self._success = jax.jit(task.is_success)
+
+        def step_view(state, action):  # one dispatch per step: new state and what the caller sees
+            state = task.step(state, jnp.clip(action, -1.0, 1.0))
+            ag = task.achieved_goal(state.obs)
+            return state, (state.obs, ag, state.goal, task.is_success(ag, state.goal), state.t)
+
+        self._step_view = jax.jit(step_view)
+        self._view = jax.jit(lambda s: (s.obs, task.achieved_goal(s.obs), s.goal))
         self._state = None
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        o = np.asarray(self._state.obs, np.float32)
-        return {"observation": o, "achieved_goal": np.asarray(self.task.achieved_goal(o), np.float32),
-                "desired_goal": np.asarray(self._state.goal, np.float32)}
+    def _obs(self, view=None) -> dict[str, np.ndarray]:
+        o, ag, g = jax.device_get(view if view is not None else self._view(self._state))
+        return {"observation": np.asarray(o, np.float32), "achieved_goal": np.asarray(ag, np.float32),
+                "desired_goal": np.asarray(g, np.float32)}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -63,11 +70,11 @@ class GoalEnvAdapter(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
-        self._state = self._step(self._state, a)
-        obs = self._obs()
-        success = bool(self._success(obs["achieved_goal"], obs["desired_goal"]))
-        truncated = int(self._state.t) >= self.task.horizon and not success
+        self._state, view = self._step_view(self._state, np.asarray(action, np.float32))
+        o, ag, g, success, t = jax.device_get(view)
+        obs = self._obs((o, ag, g))
+        success = bool(success)
+        truncated = int(t) >= self.task.horizon and not success
         return obs, float(success), success, truncated, {"is_success": success}
 
     def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:

@@ -90,11 +90,13 @@ def _write_rows(out: str, rows: list[dict]) -> None:
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
         tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = print,
-        plot: bool = True) -> RunResult:
+        plot: bool = True, stop_when: Callable[[dict], bool] | None = None) -> RunResult:
     """Train ``cfg`` into run directory ``out`` (continuing it when ``resume``).
 
     ``max_iters`` stops after that many iterations *in total* (for tests and demos of
-    resume); the run can be continued later with ``resume=True``.
+    resume); the run can be continued later with ``resume=True``.  ``stop_when(row)``, called
+    after each iteration's metrics row, stops the run early when it returns True (status
+    "stopped"; the iteration's checkpoint is written first).
     """
     cfg.validate()
     os.makedirs(out, exist_ok=True)
@@ -206,6 +208,9 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                     coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
                 bar.iteration(it, row)
                 ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()})
+                if stop_when is not None and it < n_iters and stop_when(row):
+                    status = "stopped"
+                    break
             if stop["signal"] is not None and it < n_iters:
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
                     partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
