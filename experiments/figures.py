@@ -185,6 +185,7 @@ def _table(res: dict[str, list[dict]], n_cols: int = 6) -> str:
 
 
 def run_figure(name: str, env: str, out: str, base: Config, command: str, log=print) -> dict:
+    from gcil_jax import train as train_lib
     from gcil_jax.config import make_env
 
     if name in ("fig2", "fig6") and env != "four_rooms":
@@ -197,6 +198,8 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
     run_dirs = {}
     for label, kw in variants(name, env):
         cfg = dataclasses.replace(base, **kw).validate()
+        if cfg.algo == "bc":  # no env steps: as many updates as the env methods make in the budget
+            cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, make_env(base)))
         run_dir = os.path.join(out, "runs", label)
         if reuse:  # the sibling figure's identical run, when it has one
             sib = os.path.join(os.path.dirname(out), os.path.basename(out).replace(name, reuse), "runs", label)

@@ -1,0 +1,107 @@
+"""Benchmark counters, learning-rate schedules, early stopping and the figure runner's logic."""
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import tiny
+from experiments import figures
+from gcil_jax import bench
+from gcil_jax import train as train_lib
+from gcil_jax.driver import run
+
+
+def test_flop_count_matches_the_matmul_formula():
+    b, n, m = 32, 48, 24
+    x, w = jnp.ones((b, n)), jnp.ones((n, m))
+    assert bench._flops(lambda x, w: x @ w, x, w) == pytest.approx(2 * b * n * m, rel=0.01)
+
+
+def test_matmul_peak_is_a_positive_rate():
+    r = bench.matmul_peak(8, 16, steps=4, repeats=1)
+    assert np.isfinite(r) and r > 0
+
+
+def test_total_updates_rounds_up_to_whole_iterations(env):
+    cfg = tiny(algo="her")  # 2 envs x 300 steps x 2 cycles x 2 chunks = 2400 steps per iteration
+    assert train_lib.steps_per_iter(cfg, env) == 2400
+    assert train_lib.total_updates(tiny(total_steps=2401), env) == 2 * (2 * 2 * 4)
+    assert train_lib.total_updates(tiny(algo="bc", total_steps=17), env) == math.ceil(17 / 16) * 16
+
+
+@pytest.mark.parametrize("kind", ["linear", "cosine"])
+def test_lr_decay_reaches_the_final_fraction_at_the_last_update(env, kind):
+    cfg = tiny(lr_decay=kind, lr_final=0.1)
+    n = train_lib.total_updates(cfg, env)
+    sched = train_lib.lr_schedule(cfg, env, 1e-3)
+    assert float(sched(0)) == pytest.approx(1e-3)
+    assert float(sched(n // 2)) == pytest.approx(5.5e-4, rel=1e-3)  # both pass the midpoint halfway
+    assert float(sched(n)) == pytest.approx(1e-4, rel=1e-4)
+    assert train_lib.lr_schedule(tiny(), env, 1e-3) == 1e-3
+
+
+def test_stop_when_stops_after_the_first_iteration_and_can_resume(tmp_path):
+    cfg = tiny(algo="bc", total_steps=64)  # 4 iterations of 16 updates
+    seen = []
+    res = run(cfg, str(tmp_path), progress=False, plot=False, log=lambda s: None,
+              stop_when=lambda row: seen.append(row["iteration"]) or True)
+    assert res.status == "stopped" and seen == [1] and len(res.rows) == 1
+    rows = figures.run_variant(cfg, str(tmp_path), log=lambda s: None)  # resumes to the end
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
+    msgs = []
+    again = figures.run_variant(cfg, str(tmp_path), log=msgs.append)  # complete: not retrained
+    assert again == rows and any("reused" in m for m in msgs)
+
+
+def _rows(final, n=4):
+    return [{"iteration": i + 1, "env_steps": 1000 * (i + 1), "updates": 10 * (i + 1), "wall_time": 1.0 + i,
+             "coverage": final * (i + 1) / n, "coverage_seed0": final * (i + 1) / n} for i in range(n)]
+
+
+def test_claim_lines_follow_the_numbers():
+    good = {"goalgail": _rows(0.8), "her": _rows(0.3), "gail": _rows(0.5)}
+    assert "holds" in figures.claim("fig3", good) and "does not hold" not in figures.claim("fig3", good)
+    bad = dict(good, her=_rows(0.9))
+    assert "does not hold" in figures.claim("fig3", bad)
+    fig4 = {f"{a}_{k}": _rows(v) for a in ("bc", "bc_her", "goalgail") for k, v in (("relabel", 0.6), ("norelabel", 0.4))}
+    assert "does not hold" not in figures.claim("fig4", fig4)
+    fig4["goalgail_norelabel"] = _rows(0.7)
+    assert "does not hold" in figures.claim("fig4", fig4)
+
+
+def test_variants_cover_each_figure_and_use_the_papers_noisy_expert():
+    from gcil_jax.demos import SUBOPTIMAL
+
+    for name in figures.FIGURES:
+        assert figures.variants(name, "four_rooms")
+    noisy = dict(figures.variants("fig5", "block_pusher"))["goalgail_noisy"]
+    assert (noisy["demo_eps"], noisy["demo_sigma"]) == SUBOPTIMAL["block_pusher"]
+    labels = [lab for lab, _ in figures.variants("disc_inputs", "four_rooms")]
+    assert len(labels) == 9 and "sag_6demos" in labels
+    with pytest.raises(ValueError):
+        figures.variants("fig9", "four_rooms")
+
+
+def test_report_gathers_summaries(tmp_path):
+    d = tmp_path / "figures" / "four_rooms" / "fig3_quick"
+    d.mkdir(parents=True)
+    (d / "summary.json").write_text(json.dumps({
+        "figure": "fig3", "env": "four_rooms", "command": "python -m experiments.figures fig3 --quick",
+        "machine": "m", "wall_s": 12.0, "claim": "goalGAIL beats HER and GAIL: holds (x)", "pngs": ["curves.png"],
+        "final": {}, "table": "| variant |"}))
+    out = figures.report(str(tmp_path / "figures"), str(tmp_path / "docs" / "RESULTS.md"))
+    text = open(out).read()
+    assert "fig3 — four_rooms" in text and "../figures/four_rooms/fig3_quick/curves.png" in text
+    assert "goalGAIL beats HER and GAIL: holds" in text
+
+
+def test_figure_cli_rejects_bad_input(capsys):
+    with pytest.raises(SystemExit):
+        figures.main(["fig3", "--env", "mars"])
+    assert "unknown env" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        figures.main(["fig2", "--env", "block_pusher"])
+    assert "Four Rooms" in capsys.readouterr().err
