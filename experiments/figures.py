@@ -206,7 +206,8 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
             path = os.path.join(sib, "config.json")
             if os.path.exists(path) and Config.from_dict(json.load(open(path))) == cfg:
                 run_dir = sib
-        log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} env steps -> {run_dir}")
+        unit = "updates" if cfg.algo == "bc" else "env steps"
+        log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} {unit} -> {run_dir}")
         t = time.perf_counter()
         rows = run_variant(cfg, run_dir, log)
         if cfg.algo == "bc":
