@@ -224,7 +224,8 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         from gcil_jax.plots import plot_coverage_map
 
         for label in res:
-            pics.append(plot_coverage_map(run_dirs[label], os.path.join(out, f"coverage_map_{label}.png")))
+            title = "BC, expert relabeling " + ("off" if "norelabel" in label else "on")
+            pics.append(plot_coverage_map(run_dirs[label], os.path.join(out, f"coverage_map_{label}.png"), title=title))
         line = claim(name, res)
     else:
         write(res, out, f"{name}: {env}, {base.seeds} seeds", env=env, reference=(name == "fig3"))

@@ -49,7 +49,7 @@ def _require_four_rooms(cfg):
         raise ValueError(f"map plots are drawn for four_rooms only, this run is {cfg.env!r}")
 
 
-def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, **_) -> str:
+def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None, **_) -> str:
     """Each evaluation cell coloured by whether the policy reaches it (paper Figure 2)."""
     from gcil_jax.driver import restore_run
 
@@ -63,8 +63,9 @@ def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, **_) -> str:
     _four_rooms_axes(ax)
     ax.scatter(goals[reached, 0], goals[reached, 1], s=22, marker="s", color="tab:green", label="reached")
     ax.scatter(goals[~reached, 0], goals[~reached, 1], s=22, marker="s", color="tab:red", label="not reached")
-    ax.set_title(f"{cfg.algo}, seed {cfg.seed + seed_index}, {int(np.asarray(learner.env_steps)[seed_index]):,} steps: "
-                 f"coverage {reached.mean():.2f}", fontsize=9)
+    steps = int(np.asarray(learner.env_steps)[seed_index])
+    when = f"{steps:,} env steps" if steps else f"{int(np.asarray(learner.updates)[seed_index]):,} updates"
+    ax.set_title(f"{title or cfg.algo}, seed {cfg.seed + seed_index}, {when}: coverage {reached.mean():.2f}", fontsize=9)
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
