@@ -127,36 +127,42 @@ def area(rows: list[dict]) -> float:
     return float(np.mean([r["coverage"] for r in rows]))
 
 
+MARGIN = 0.02  # "beats" = higher coverage by more than this
+
+
 def claim(name: str, res: dict[str, list[dict]]) -> str:
     """One line: does the paper's claim hold in this measurement (with the numbers)?"""
     f = {k: final(v) for k, v in res.items()}
     a = {k: area(v) for k, v in res.items()}
     yes = lambda b: "holds" if b else "does not hold"  # noqa: E731
+    beats = lambda x, y: x > y + MARGIN  # noqa: E731
     if name == "fig3":
-        ok = f["goalgail"] > f["her"] and f["goalgail"] > f["gail"]
-        return (f"goalGAIL beats HER and GAIL at the end of the budget: {yes(ok)} "
+        ok = beats(f["goalgail"], f["her"]) and beats(f["goalgail"], f["gail"])
+        return (f"goalGAIL beats HER and GAIL at the end of the budget (by > {MARGIN}): {yes(ok)} "
                 f"(final coverage goalGAIL {f['goalgail']:.2f}, HER {f['her']:.2f}, GAIL {f['gail']:.2f}).")
     if name == "fig4":
         parts, ok = [], True
         for algo, key in (("bc", "final"), ("bc_her", "mean"), ("goalgail", "mean")):
             on, off = (f if key == "final" else a)[f"{algo}_relabel"], (f if key == "final" else a)[f"{algo}_norelabel"]
-            ok &= on > off
+            ok &= beats(on, off)
             parts.append(f"{algo} {key} {on:.2f} vs {off:.2f}")
-        return f"expert relabeling helps BC (final), BC+HER and goalGAIL (mean over the run): {yes(ok)} ({'; '.join(parts)})."
+        return (f"expert relabeling helps BC (final), BC+HER and goalGAIL (mean over the run) (by > {MARGIN}): "
+                f"{yes(ok)} ({'; '.join(parts)}).")
     if name == "fig5":
-        ok = f["goalgail_noisy"] > f["bc_her_noisy"]
-        return (f"with a sub-optimal expert goalGAIL beats BC+HER: {yes(ok)} (final goalGAIL {f['goalgail_noisy']:.2f}, "
+        ok = beats(f["goalgail_noisy"], f["bc_her_noisy"])
+        return (f"with a sub-optimal expert goalGAIL beats BC+HER (by > {MARGIN}): {yes(ok)} (final goalGAIL {f['goalgail_noisy']:.2f}, "
                 f"BC+HER {f['bc_her_noisy']:.2f}, HER without demos {f['her']:.2f}).")
     if name == "disc_inputs":
         parts, ok = [], True
         for n in (6, 12, 20):
             so, sa = max(f[f"sg_{n}demos"], f[f"ssg_{n}demos"]), f[f"sag_{n}demos"]
-            ok &= so >= sa - 0.05
+            ok &= so >= sa - 2 * MARGIN
             parts.append(f"{n} demos: sg {f[f'sg_{n}demos']:.2f}, ssg {f[f'ssg_{n}demos']:.2f}, sag {sa:.2f}")
-        return f"a state-only discriminator does as well as (s,a,g) (within 0.05): {yes(ok)} ({'; '.join(parts)})."
+        return f"a state-only discriminator does as well as (s,a,g) (within {2 * MARGIN}): {yes(ok)} ({'; '.join(parts)})."
     if name == "fig2":
         on, off = f["bc_relabel"], f["bc_norelabel"]
-        return f"BC with expert relabeling reaches more of the map: {yes(on > off)} (coverage {on:.2f} vs {off:.2f})."
+        return (f"BC with expert relabeling reaches more of the map (by > {MARGIN}): {yes(beats(on, off))} "
+                f"(coverage {on:.2f} vs {off:.2f}).")
     raise ValueError(name)
 
 
@@ -231,7 +237,7 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         write(res, out, f"{name}: {env}, {base.seeds} seeds", env=env, reference=(name == "fig3"))
         pics.append(os.path.join(out, "curves.png"))
         line = claim(name, res)
-    wall = time.perf_counter() - t0
+    wall = sum(rows[-1]["wall_time"] for rows in res.values())  # the runs' own time: stable when reused
     summary = {"figure": name, "env": env, "command": command, "machine": machine(), "wall_s": round(wall, 1),
                "claim": line, "pngs": [os.path.relpath(p, out) for p in pics],
                "final": {k: round(final(v), 4) for k, v in res.items()}, "table": _table(res)}
@@ -239,7 +245,7 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         json.dump(summary, f, indent=2)
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write(summary_md(summary, out))
-    log(f"{name} ({env}): {line}  [{wall:.0f} s; {out}]")
+    log(f"{name} ({env}): {line}  [{wall:.0f} s of training, {time.perf_counter() - t0:.0f} s now; {out}]")
     return summary
 
 
@@ -259,7 +265,8 @@ def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
 
 def summary_md(s: dict, out: str) -> str:
     lines = [f"### {s['figure']} — {s['env']}", "", f"`{s['command']}`", "",
-             f"Machine: {s['machine']}; wall-clock {s['wall_s']:.0f} s (runs reused from a sibling figure are not re-timed).", ""]
+             f"Machine: {s['machine']}; wall-clock {s['wall_s']:.0f} s: the sum of the runs' training and evaluation "
+             "time, compile excluded (other runs shared the 2 cores).", ""]
     lines += [f"![{s['figure']} {s['env']}]({p})" for p in s["pngs"]]
     lines += ["", s["table"], "", f"**Claim:** {s['claim']}", ""]
     return "\n".join(lines)

@@ -66,6 +66,8 @@ def test_claim_lines_follow_the_numbers():
     assert "holds" in figures.claim("fig3", good) and "does not hold" not in figures.claim("fig3", good)
     bad = dict(good, her=_rows(0.9))
     assert "does not hold" in figures.claim("fig3", bad)
+    tie = {"goalgail": _rows(0.05), "her": _rows(0.049), "gail": _rows(0.049)}  # within the margin: no win
+    assert "does not hold" in figures.claim("fig3", tie)
     fig4 = {f"{a}_{k}": _rows(v) for a in ("bc", "bc_her", "goalgail") for k, v in (("relabel", 0.6), ("norelabel", 0.4))}
     assert "does not hold" not in figures.claim("fig4", fig4)
     fig4["goalgail_norelabel"] = _rows(0.7)
