@@ -141,6 +141,92 @@ def claim(name: str, res: dict[str, list[dict]]) -> str:
         return (f"goalGAIL beats HER and GAIL at the end of the budget (by > {MARGIN}): {yes(ok)} "
                 f"(final coverage goalGAIL {f['goalgail']:.2f}, HER {f['her']:.2f}, GAIL {f['gail']:.2f}).")
     if name == "fig4":
+        parts = []
+        for algo, key in (("bc", "final"), ("bc_her", "mean"), ("goalgail", "mean")):
+            v = f if key == "final" else a
+            on, off = v[f"{algo}_relabel"], v[f"{algo}_norelabel"]
+            parts.append(f"{algo}: {yes(beats(on, off))} ({key} {on:.2f} vs {off:.2f})")
+        return (f"expert relabeling helps (by > {MARGIN}; BC at the end, BC+HER and goalGAIL over the run): "
+                + "; ".join(parts) + ".")
+    if name == "fig5":
+        eps, sigma = SUBOPTIMAL[env]
+        noisy = dict(demo_eps=eps, demo_sigma=sigma)
+        return [("goalgail_noisy", dict(algo="goalgail", **noisy)), ("bc_her_noisy", dict(algo="bc_her", **noisy)),
+                ("her", dict(algo="her"))]
+    if name == "disc_inputs":
+        return [(f"{inp}_{n}demos", dict(algo="goalgail", disc_input=inp, n_demos=n))
+                for n in (6, 12, 20) for inp in ("sg", "ssg", "sag")]
+    if name == "fig2":
+        return [("bc_relabel", dict(algo="bc")), ("bc_norelabel", dict(algo="bc", expert_relabel=False))]
+    if name == "fig6":
+        return [("goalgail", dict(algo="goalgail"))]
+    raise ValueError(f"unknown figure {name!r}; choose from {', '.join(FIGURES)}")
+
+
+def _rows(path: str) -> list[dict]:
+    if not os.path.exists(path):
+        return []
+    return [json.loads(x) for x in open(path) if x.strip()]
+
+
+def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
+    """Train ``cfg`` into ``run_dir``: skipped when complete, resumed when a checkpoint exists."""
+    from gcil_jax import train as train_lib
+    from gcil_jax.checkpoint import latest_step, manager
+    from gcil_jax.config import make_env
+    from gcil_jax.driver import run
+
+    n_iters = max(1, math.ceil(cfg.total_steps / train_lib.steps_per_iter(cfg, make_env(cfg))))
+    cfg_path = os.path.join(run_dir, "config.json")
+    same = os.path.exists(cfg_path) and Config.from_dict(json.load(open(cfg_path))) == cfg
+    rows = _rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
+    if rows and rows[-1]["iteration"] >= n_iters:
+        log(f"  {os.path.basename(run_dir)}: complete, reused")
+        return rows
+    resume = same and os.path.isdir(os.path.join(run_dir, "checkpoints")) and \
+        latest_step(manager(os.path.join(run_dir, "checkpoints"))) is not None
+    res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None)
+    if res.status != "done":
+        raise KeyboardInterrupt(f"{run_dir} interrupted; rerun the same command to resume")
+    return res.rows
+
+
+def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, schedule: str) -> Config:
+    s, t = BUDGET[env]["quick" if quick else "full"]
+    return dataclasses.replace(with_schedule(Config(env=env), schedule), seeds=seeds or s, total_steps=total_steps or t)
+
+
+def _bc_to_env_axis(rows: list[dict], cfg: Config, horizon: int) -> list[dict]:
+    """BC takes no env steps: put its curve on the env-step axis of the env methods with the
+    same update count (the schedule's updates per env step)."""
+    per_update = cfg.n_envs * horizon / cfg.updates_per_cycle
+    return [dict(r, env_steps=int(r["updates"] * per_update)) for r in rows]
+
+
+def final(rows: list[dict], k: int = 2) -> float:
+    """Mean coverage over the last ``k`` evaluations (all seeds)."""
+    return float(np.mean([r["coverage"] for r in rows[-k:]]))
+
+
+def area(rows: list[dict]) -> float:
+    """Mean coverage over all evaluations: higher = learns sooner."""
+    return float(np.mean([r["coverage"] for r in rows]))
+
+
+MARGIN = 0.02  # "beats" = higher coverage by more than this
+
+
+def claim(name: str, res: dict[str, list[dict]]) -> str:
+    """One line: does the paper's claim hold in this measurement (with the numbers)?"""
+    f = {k: final(v) for k, v in res.items()}
+    a = {k: area(v) for k, v in res.items()}
+    yes = lambda b: "holds" if b else "does not hold"  # noqa: E731
+    beats = lambda x, y: x > y + MARGIN  # noqa: E731
+    if name == "fig3":
+        ok = beats(f["goalgail"], f["her"]) and beats(f["goalgail"], f["gail"])
+        return (f"goalGAIL beats HER and GAIL at the end of the budget (by > {MARGIN}): {yes(ok)} "
+                f"(final coverage goalGAIL {f['goalgail']:.2f}, HER {f['her']:.2f}, GAIL {f['gail']:.2f}).")
+    if name == "fig4":
         parts, ok = [], True
         for algo, key in (("bc", "final"), ("bc_her", "mean"), ("goalgail", "mean")):
             on, off = (f if key == "final" else a)[f"{algo}_relabel"], (f if key == "final" else a)[f"{algo}_norelabel"]
