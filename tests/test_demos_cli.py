@@ -166,8 +166,10 @@ def test_cli_bench_prints_a_table(capsys):
     assert [r["seeds"] for r in rows] == [2]
     for r in rows:
         assert r["compile_s"] > 0 and r["updates_per_s"] > 0 and r["env_steps_per_s"] > 0
+        assert r["gflops"] > 0 and r["peak_gflops"] > 0 and r["peak_frac"] > 0
+        assert r["mem_mib"] > 0 and r["rss_peak_mib"] > 0
     table = bench.markdown(rows)
-    assert table.count("\n") == 2 and "updates_per_s" in table  # header, rule, one row
+    assert table.count("\n") == 2 and "updates_per_s" in table and "peak_frac" in table  # header, rule, one row
 
 
 @pytest.mark.parametrize("n", [3, 4, 5])
