@@ -71,7 +71,8 @@ def test_claim_lines_follow_the_numbers():
     fig4 = {f"{a}_{k}": _rows(v) for a in ("bc", "bc_her", "goalgail") for k, v in (("relabel", 0.6), ("norelabel", 0.4))}
     assert "does not hold" not in figures.claim("fig4", fig4)
     fig4["goalgail_norelabel"] = _rows(0.7)
-    assert "does not hold" in figures.claim("fig4", fig4)
+    line = figures.claim("fig4", fig4)
+    assert "goalgail: does not hold" in line and "bc: holds" in line and "bc_her: holds" in line
 
 
 def test_variants_cover_each_figure_and_use_the_papers_noisy_expert():
