@@ -285,7 +285,11 @@ def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
              "each section gives the command that produced it. Curves: mean and one standard deviation",
              "over vmapped seeds; dashed lines are the authors' logged runs where they exist. A claim",
              f"\"holds\" only when the difference exceeds {MARGIN} coverage. Throughput (`gcil-jax bench`) and the",
-             "Stable-Baselines3 comparison are in [benchmarks/README.md](../benchmarks/README.md).", ""]
+             "Stable-Baselines3 comparison are in [benchmarks/README.md](../benchmarks/README.md).", "",
+             "Budgets: `--quick` is 3 seeds x 480k env steps on Four Rooms and 2 seeds x 40k (Fetch Stack",
+             "Two 60k) on the MuJoCo tasks, far below the paper's 650k-1.2M there: the quick MuJoCo claims",
+             "say what this short run shows (mostly: nothing learned yet but BC), not what the paper's",
+             "budget would. The full versions (5 seeds; 1.8M / 650k / 1.2M env steps) are marked `full`.", ""]
     lines += ["| env | figure | version | claim |", "|---|---|---|---|"]
     ver = lambda s: "quick" if s["_dir"].rstrip("/").endswith("_quick") else "full"  # noqa: E731
     lines += [f"| {s['env']} | {s['figure']} | {ver(s)} | {s['claim']} |" for s in sums]
