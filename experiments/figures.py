@@ -158,7 +158,9 @@ def claim(name: str, res: dict[str, list[dict]]) -> str:
             so, sa = max(f[f"sg_{n}demos"], f[f"ssg_{n}demos"]), f[f"sag_{n}demos"]
             ok &= so >= sa - 2 * MARGIN
             parts.append(f"{n} demos: sg {f[f'sg_{n}demos']:.2f}, ssg {f[f'ssg_{n}demos']:.2f}, sag {sa:.2f}")
-        return f"a state-only discriminator does as well as (s,a,g) (within {2 * MARGIN}): {yes(ok)} ({'; '.join(parts)})."
+        flat = max(f.values()) - min(f.values()) <= MARGIN
+        return (f"a state-only discriminator does as well as (s,a,g) (within {2 * MARGIN}): {yes(ok)} ({'; '.join(parts)})"
+                + ("; all variants within 0.02 of each other: nothing told apart at this budget." if flat else "."))
     if name == "fig2":
         on, off = f["bc_relabel"], f["bc_norelabel"]
         return (f"BC with expert relabeling reaches more of the map (by > {MARGIN}): {yes(beats(on, off))} "
