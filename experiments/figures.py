@@ -29,7 +29,6 @@ import argparse
 import dataclasses
 import glob
 import json
-import math
 import os
 import shlex
 import sys
@@ -38,6 +37,7 @@ import time
 import numpy as np
 
 from experiments.compare import write
+from gcil_jax.bench import machine as bench_machine
 from gcil_jax.config import Config, with_schedule
 from gcil_jax.demos import SUBOPTIMAL
 
@@ -90,7 +90,7 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     from gcil_jax.config import make_env
     from gcil_jax.driver import run
 
-    n_iters = max(1, math.ceil(cfg.total_steps / train_lib.steps_per_iter(cfg, make_env(cfg))))
+    n_iters = train_lib.n_iters(cfg, make_env(cfg))
     cfg_path = os.path.join(run_dir, "config.json")
     same = os.path.exists(cfg_path) and Config.from_dict(json.load(open(cfg_path))) == cfg
     rows = _rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
@@ -168,12 +168,6 @@ def claim(name: str, res: dict[str, list[dict]]) -> str:
     raise ValueError(name)
 
 
-def machine() -> str:
-    from gcil_jax.bench import machine as m
-
-    return m()
-
-
 def _table(res: dict[str, list[dict]], n_cols: int = 6) -> str:
     n = max(len(v) for v in res.values())
     idx = sorted(set(int(round(i)) for i in np.linspace(0, n - 1, min(n, n_cols))))
@@ -240,7 +234,7 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         pics.append(os.path.join(out, "curves.png"))
         line = claim(name, res)
     wall = sum(rows[-1]["wall_time"] for rows in res.values())  # the runs' own time: stable when reused
-    summary = {"figure": name, "env": env, "command": command, "machine": machine(), "wall_s": round(wall, 1),
+    summary = {"figure": name, "env": env, "command": command, "machine": bench_machine(), "wall_s": round(wall, 1),
                "claim": line, "pngs": [os.path.relpath(p, out) for p in pics],
                "final": {k: round(final(v), 4) for k, v in res.items()}, "table": _table(res)}
     with open(os.path.join(out, "summary.json"), "w") as f:

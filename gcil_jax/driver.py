@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import math
 import os
 import signal
 import time
@@ -41,11 +40,6 @@ class RunResult:
     rows: list[dict]
     learner: object
     status: str  # "done" | "interrupted" | "stopped"
-
-
-def steps_per_iter(cfg: Config, env) -> int:
-    """Env steps per iteration (gradient updates for algo=bc)."""
-    return train_lib.steps_per_iter(cfg, env)
 
 
 def load_demos(cfg: Config, env):
@@ -107,8 +101,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     with open(cfg_path, "w") as f:
         f.write(cfg.to_json())
     env, demos, fns = build(cfg)
-    per_iter = steps_per_iter(cfg, env)
-    n_iters = max(1, math.ceil(cfg.total_steps / per_iter))
+    n_iters = train_lib.n_iters(cfg, env)
     if max_iters is not None:
         n_iters = min(n_iters, max_iters)
     mgr = ckpt.manager(os.path.join(out, "checkpoints"))
@@ -219,7 +212,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                                "elapsed": elapsed()})
                 status = "interrupted"
                 break
-        if it >= n_iters and max_iters is not None and n_iters < math.ceil(cfg.total_steps / per_iter):
+        if it >= n_iters and max_iters is not None and n_iters < train_lib.n_iters(cfg, env):
             status = "stopped"
     finally:
         bar.close()

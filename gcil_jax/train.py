@@ -73,10 +73,14 @@ def steps_per_iter(cfg: Config, env: GoalEnv) -> int:
     return cycles * (cfg.n_envs * env.horizon if cfg.uses_env else cfg.updates_per_cycle)
 
 
+def n_iters(cfg: Config, env: GoalEnv) -> int:
+    """Iterations of the whole run: ``total_steps`` rounded up to whole iterations."""
+    return max(1, -(-cfg.total_steps // steps_per_iter(cfg, env)))
+
+
 def total_updates(cfg: Config, env: GoalEnv) -> int:
     """Policy updates over the whole run (whole iterations, as the driver runs them)."""
-    n_iters = max(1, -(-cfg.total_steps // steps_per_iter(cfg, env)))
-    return n_iters * cfg.cycles_per_chunk * cfg.chunks_per_iter * cfg.updates_per_cycle
+    return n_iters(cfg, env) * cfg.cycles_per_chunk * cfg.chunks_per_iter * cfg.updates_per_cycle
 
 
 def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
