@@ -6,7 +6,7 @@
 Same task (SB3 runs on ``envs.gym_adapter.make("four_rooms")``, the trainer's own jitted
 dynamics), same networks (2 x 64 actor and critic), batch 256, Adam 1e-3, gamma 1 - 1/300,
 'future' relabeling with p = 0.8 (SB3 ``n_sampled_goal=4``), Gaussian exploration noise
-0.15 and the same update-to-data ratio as gcil-jax's default ``fast`` preset (one update
+0.15 and the same update-to-data ratio as gcil-jax's ``fast`` preset (one update
 per 24 env steps), target averaging matched per update (0.95 per 100 updates ->
 tau = 1 - 0.95^(1/100)).  Differences that stay: SB3 has no random-action epsilon (gcil-jax
 explores with 0.3) and no observation normaliser.
@@ -106,10 +106,10 @@ def run_sb3(target: float, budget_s: float, eval_every: int, seed: int) -> dict:
 
 def run_gcil(target: float, budget_s: float, seed: int) -> dict:
     from gcil_jax.bench import bench_one
-    from gcil_jax.config import Config
+    from gcil_jax.config import Config, with_schedule
     from gcil_jax.driver import run
 
-    cfg = Config(algo="her", seed=seed, total_steps=20_000_000).validate()
+    cfg = with_schedule(Config(algo="her", seed=seed, total_steps=20_000_000), "fast").validate()
     b = bench_one(dataclasses.replace(cfg, cycles_per_chunk=5), repeats=3, flops=False)
     curve = []
 

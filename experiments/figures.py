@@ -306,7 +306,8 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
     p.add_argument("--seeds", type=int, default=None, help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")
     p.add_argument("--total-steps", type=int, default=None, help="env steps per run (default: per task, see BUDGET)")
-    p.add_argument("--schedule", choices=("fast", "paper"), default="fast", help="schedule preset (default fast)")
+    p.add_argument("--schedule", choices=("fast", "paper"), default="fast",
+                   help="schedule preset (default fast, 2x64 networks and constant learning rates: the committed figures)")
     p.add_argument("--out", default=None, help="output folder (default results/figures/ENV/NAME[_quick])")
     p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
     a = p.parse_args(argv)

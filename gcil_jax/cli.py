@@ -93,18 +93,20 @@ def parser() -> argparse.ArgumentParser:
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
                         "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1); "
                         "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
-                        "Adam 1e-3, delta 0.3 (default fast)")
+                        "Adam 1e-3, delta 0.3, constant learning rates (the benchmarks' and figures' preset); "
+                        "tuned: fast with 2x128 networks and the actor/critic learning rates decayed linearly to 0 "
+                        "over --total-steps (default tuned)")
     t.add_argument("--n-envs", type=_positive_int, default=None, help="parallel envs (episodes) per cycle (overrides the schedule)")
     t.add_argument("--updates-per-cycle", type=_positive_int, default=None, help="gradient updates per cycle (overrides the schedule)")
     t.add_argument("--cycles-per-chunk", type=_positive_int, default=None, help="cycles per compiled chunk (overrides the schedule)")
     t.add_argument("--chunks-per-iter", type=_positive_int, default=None, help="chunks per iteration; evaluation, logging and checkpoints happen once per iteration")
-    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 64,64; paper schedule 256,256)")
+    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 128,128; fast 64,64; paper 256,256)")
     t.add_argument("--batch-size", type=_positive_int, default=None, help=f"agent transitions per update (default {d.batch_size})")
     t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
     t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
     t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
     t.add_argument("--lr-decay", choices=LR_DECAYS, default=None,
-                   help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay})")
+                   help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay}; none with --schedule fast or paper)")
     t.add_argument("--lr-final", type=_prob, default=None, help=f"final learning rate as a fraction of the initial (default {d.lr_final})")
     t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
     t.add_argument("--action-l2", type=_nonneg, default=None,
@@ -125,6 +127,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
     t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
+    t.add_argument("--disc-relabel-p", type=_prob, default=None,
+                   help="hindsight relabeling probability of the agent samples the discriminator trains on "
+                        "(default: the policy's, --relabel-p for goalgail and 0 for gail; the authors' code: 0)")
     t.add_argument("--disc-hidden", type=_hidden, default=None, help="hidden layer sizes of the discriminator (default: as --hidden)")
     t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
     t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
@@ -161,7 +166,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--algo", default="goalgail,her", help="comma-separated methods (default goalgail,her)")
     b.add_argument("--seeds", default="1,5,10", help="comma-separated seed counts (default 1,5,10)")
     b.add_argument("--schedule", choices=sorted(SCHEDULES), default="fast",
-                   help="schedule preset (default fast, the training default; paper: 2x256, 1 env, 200 + 100 updates per cycle)")
+                   help="schedule preset (default fast: 2x64, the figures' preset; tuned: the training default, 2x128; paper: 2x256, 1 env, 200 + 100 updates per cycle)")
     b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
@@ -229,7 +234,10 @@ def cmd_train(a) -> int:
             raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
         with open(path) as f:
             cfg = Config.from_dict(json.load(f))
-        if a.total_steps is not None:
+        if a.total_steps is not None and a.total_steps != cfg.total_steps:
+            if cfg.lr_decay != "none":
+                print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
+                      f"the schedule for {a.total_steps:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
             cfg = dataclasses.replace(cfg, total_steps=a.total_steps)
         out = a.resume
     else:

@@ -1,10 +1,11 @@
 """Run configuration: one frozen dataclass, resolved before tracing.
 
-Every field is static for the compiled chunk, so a run compiles once.  Two schedule
+Every field is static for the compiled chunk, so a run compiles once.  Three schedule
 presets exist: ``paper`` (1 rollout + 200 updates per cycle, 250 cycles = one 75k-step
-iteration, as in the authors' code) and ``fast`` (the default: more parallel envs per
-cycle, fewer updates per env step, which reaches coverage sooner in wall-clock time on a
-CPU).  See README, "Schedules".
+iteration, as in the authors' code), ``fast`` (more parallel envs per cycle, fewer
+updates per env step, 2 x 64 networks: reaches coverage sooner in wall-clock time on a
+CPU; the benchmarks' and figures' preset) and ``tuned`` (the default: ``fast`` with 2 x 128
+networks and linearly decayed learning rates).  See README, "Schedules".
 """
 from __future__ import annotations
 
@@ -27,11 +28,19 @@ SCHEDULES: dict[str, dict] = {
     # env steps and 50k policy updates per iteration; 2 x 256 networks; Adam 1e-4.
     "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
                   chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
-                  critic_lr=1e-4, delta=0.1),
-    # The default: tuned for wall-clock time on a 2-core CPU (README, "Schedules").
+                  critic_lr=1e-4, delta=0.1, lr_decay="none"),
+    # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
+    # benchmarks and of experiments/ (2 x 64 networks, constant learning rates).
     "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                  chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
-                 delta=0.3),
+                 delta=0.3, lr_decay="none"),
+    # The training default: `fast`'s data and update rate with 2 x 128 networks and the
+    # actor/critic learning rates decayed linearly to 0 over the run (README, "Schedules":
+    # five seeds of Four Rooms goalGAIL end at 0.750 +- 0.049 coverage at 2.4M env steps,
+    # against 0.54 +- 0.05 for `fast` at 1.8M).
+    "tuned": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
+                  chunks_per_iter=5, hidden=(128, 128), disc_hidden=(128, 128), actor_lr=1e-3,
+                  critic_lr=1e-3, delta=0.3, lr_decay="linear"),
 }
 
 @dataclasses.dataclass(frozen=True)
@@ -43,18 +52,18 @@ class Config:
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
-    total_steps: int = 3_000_000  # env steps (gradient updates for algo=bc)
+    total_steps: int = 2_400_000  # env steps (gradient updates for algo=bc)
     # schedule
-    schedule: str = "fast"
+    schedule: str = "tuned"
     n_envs: int = 8
     updates_per_cycle: int = 100
     cycles_per_chunk: int = 5
     chunks_per_iter: int = 5
     # DDPG
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = (128, 128)
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
-    lr_decay: str = "none"  # actor/critic learning rates over the run: none, linear or cosine to lr_final
+    lr_decay: str = "linear"  # actor/critic learning rates over the run: none, linear or cosine to lr_final
     lr_final: float = 0.0  # final learning rate as a fraction of the initial one
     polyak: float = 0.95
     polyak_per_update: bool = False  # False: once per cycle (the authors' code)
@@ -83,11 +92,15 @@ class Config:
     q_filter: bool = False
     # discriminator (gail, goalgail)
     disc_input: str = "ssg"  # (s, s', g) as in the authors' code: state-only
-    disc_hidden: tuple[int, ...] = (64, 64)
+    disc_hidden: tuple[int, ...] = (128, 128)
     disc_lr: float = 1e-3
     disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
     disc_batch_size: int = 256  # agent and expert samples each
     disc_norm: bool = False  # feed D normalised states/goals (the authors' D saw raw inputs)
+    # hindsight relabeling probability of the agent samples D is trained on; None: the
+    # policy's (relabel_p for goalgail, 0 for gail).  The authors' code drew D's agent
+    # samples without hindsight (0).
+    disc_relabel_p: float | None = None
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
     reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
     delta: float = 0.3
@@ -147,6 +160,8 @@ class Config:
         for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
+        if self.disc_relabel_p is not None and not 0.0 <= self.disc_relabel_p <= 1.0:
+            raise ValueError(f"disc-relabel-p must be in [0, 1], got {self.disc_relabel_p}")
         if self.physics not in PHYSICS:
             raise ValueError(f"unknown physics {self.physics!r}; choose from {', '.join(PHYSICS)}")
         if self.lr_decay not in LR_DECAYS:

@@ -119,6 +119,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         raise ValueError(f"algo {cfg.algo!r} needs demonstrations")
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
     agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
+    disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
     rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
     def feats_of(norm: Normalizer, obs, action, next_obs, goal):
         if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
@@ -213,7 +214,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     # ---------------------------------------------------------------- one discriminator update
     def disc_update(learner: Learner, key):
         ka, ke, kg = jax.random.split(key, 3)
-        agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, agent_p)
+        agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, disc_agent_p)
         expert = rb.sample(learner.expert, ke, cfg.disc_batch_size, expert_p)
         (_, info), grads = jax.value_and_grad(disc_loss, has_aux=True)(
             learner.disc, disc_apply, feats(learner.norm, agent), feats(learner.norm, expert), kg, cfg.gp_weight)

@@ -108,3 +108,21 @@ def test_figure_cli_rejects_bad_input(capsys):
     with pytest.raises(SystemExit):
         figures.main(["fig2", "--env", "block_pusher"])
     assert "Four Rooms" in capsys.readouterr().err
+
+
+def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
+    import dataclasses
+
+    from gcil_jax.cli import _train_config, parser as build_parser
+    from gcil_jax.config import Config, with_schedule
+
+    cfg = _train_config(build_parser().parse_args(["train"]))
+    assert cfg == with_schedule(Config(), "tuned") and cfg.schedule == "tuned"
+    assert cfg.hidden == (128, 128) and cfg.lr_decay == "linear" and cfg.total_steps == 2_400_000
+    fast = _train_config(build_parser().parse_args(["train", "--schedule", "fast"]))
+    assert fast.hidden == (64, 64) and fast.lr_decay == "none" and fast.schedule == "fast"
+    # a flag that leaves the preset marks the run custom
+    assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
+    # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
+    base = figures.base_config("four_rooms", False, None, None, "fast")
+    assert dataclasses.replace(base, seeds=1, total_steps=fast.total_steps) == fast

@@ -141,3 +141,26 @@ def test_noisy_expert_matches_eps_and_sigma(env):
     a = np.asarray(dm.noisy_expert(env, eps=0.0, sigma=0.3)(obs, goal, jax.random.PRNGKey(2)))
     resid = a - clean
     assert abs(resid.std() - 0.3) < 0.01 and abs(resid.mean()) < 0.01
+
+
+@pytest.mark.parametrize("algo,disc_relabel_p,want", [("goalgail", None, 0.8), ("goalgail", 0.0, 0.0),
+                                                      ("gail", None, 0.0), ("goalgail", 0.3, 0.3)])
+def test_discriminator_agent_samples_use_disc_relabel_p(env, demos, monkeypatch, algo, disc_relabel_p, want):
+    """D's agent batch is drawn with the policy's hindsight probability unless --disc-relabel-p
+    says otherwise (the authors' code: 0).  Traced abstractly: nothing is compiled."""
+    seen = []
+    real = rb.sample
+
+    def spy(buf, key, n, p, *a, **k):
+        seen.append((n, p))
+        return real(buf, key, n, p, *a, **k)
+
+    monkeypatch.setattr(rb, "sample", spy)
+    cfg = tiny(algo=algo, relabel_p=0.8, disc_relabel_p=disc_relabel_p, disc_batch_size=24).validate()
+    fns = make_train(cfg, env, demos)
+    learner = jax.eval_shape(fns.init, jnp.arange(1))
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), learner)
+    seen.clear()
+    jax.eval_shape(fns.disc_update_one, one, jax.random.PRNGKey(1))
+    agent_draws = [p for n, p in seen if n == 24][:1]  # the agent batch is drawn first
+    assert agent_draws == [pytest.approx(want)]
