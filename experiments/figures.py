@@ -83,25 +83,58 @@ def _rows(path: str) -> list[dict]:
     return [json.loads(x) for x in open(path) if x.strip()]
 
 
+def _same_config(run_dir: str, cfg: Config) -> bool:
+    path = os.path.join(run_dir, "config.json")
+    try:
+        return Config.from_dict(json.load(open(path))) == cfg
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def identical_run(out: str, cfg: Config) -> str | None:
+    """A run with exactly ``cfg`` in this figure's folder or a sibling figure's (the same
+    ``_quick`` or full version), so that e.g. Figure 4's goalGAIL curve, Figure 5's HER and
+    the appendix's (s,s',g) x 20 demos are Figure 3's runs rather than reruns.  Complete
+    runs are preferred; ``None`` when there is none."""
+    parent, me = os.path.dirname(out) or ".", os.path.basename(out)
+    quick = me.endswith("_quick")
+    figs = [me] + sorted(f for f in (os.listdir(parent) if os.path.isdir(parent) else [])
+                         if f != me and f.endswith("_quick") == quick)
+    found = []
+    for fig in figs:
+        runs = os.path.join(parent, fig, "runs")
+        for label in sorted(os.listdir(runs)) if os.path.isdir(runs) else []:
+            d = os.path.join(runs, label)
+            if _same_config(d, cfg):
+                rows = _rows(os.path.join(d, "metrics.jsonl"))
+                done = bool(rows) and rows[-1].get("iteration", 0) >= _n_iters(cfg)
+                found.append((not done, d))
+    return min(found, key=lambda x: x[0])[1] if found else None
+
+
+def _n_iters(cfg: Config) -> int:
+    from gcil_jax import train as train_lib
+    from gcil_jax.config import make_env
+
+    return train_lib.n_iters(cfg, make_env(cfg))
+
+
 def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     """Train ``cfg`` into ``run_dir``: skipped when complete, resumed when a checkpoint exists."""
-    from gcil_jax import train as train_lib
     from gcil_jax.checkpoint import latest_step, manager
-    from gcil_jax.config import make_env
     from gcil_jax.driver import run
 
-    n_iters = train_lib.n_iters(cfg, make_env(cfg))
-    cfg_path = os.path.join(run_dir, "config.json")
-    same = os.path.exists(cfg_path) and Config.from_dict(json.load(open(cfg_path))) == cfg
+    n_iters = _n_iters(cfg)
+    same = _same_config(run_dir, cfg)
     rows = _rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
     if rows and rows[-1]["iteration"] >= n_iters:
-        log(f"  {os.path.basename(run_dir)}: complete, reused")
+        log(f"  {os.path.relpath(run_dir)}: complete, reused")
         return rows
     resume = same and os.path.isdir(os.path.join(run_dir, "checkpoints")) and \
         latest_step(manager(os.path.join(run_dir, "checkpoints"))) is not None
     res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None)
     if res.status != "done":
-        raise KeyboardInterrupt(f"{run_dir} interrupted; rerun the same command to resume")
+        raise KeyboardInterrupt(f"{run_dir} interrupted")
     return res.rows
 
 
@@ -196,18 +229,12 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
     t0 = time.perf_counter()
     res: dict[str, list[dict]] = {}
     horizon = make_env(base).horizon
-    reuse = {"fig2": "fig4", "fig6": "fig3"}.get(name)
     run_dirs = {}
     for label, kw in variants(name, env):
         cfg = dataclasses.replace(base, **kw).validate()
         if cfg.algo == "bc":  # no env steps: as many updates as the env methods make in the budget
             cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, make_env(base)))
-        run_dir = os.path.join(out, "runs", label)
-        if reuse:  # the sibling figure's identical run, when it has one
-            sib = os.path.join(os.path.dirname(out), os.path.basename(out).replace(name, reuse), "runs", label)
-            path = os.path.join(sib, "config.json")
-            if os.path.exists(path) and Config.from_dict(json.load(open(path))) == cfg:
-                run_dir = sib
+        run_dir = identical_run(out, cfg) or os.path.join(out, "runs", label)
         unit = "updates" if cfg.algo == "bc" else "env steps"
         log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} {unit} -> {run_dir}")
         t = time.perf_counter()

@@ -126,3 +126,25 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
     base = figures.base_config("four_rooms", False, None, None, "fast")
     assert dataclasses.replace(base, seeds=1, total_steps=fast.total_steps) == fast
+
+
+def test_identical_run_is_found_in_sibling_figures_and_prefers_complete_ones(tmp_path, env):
+    cfg = tiny(algo="her")
+    n = train_lib.n_iters(cfg, env)
+
+    def fake(fig, label, c, iters):
+        d = tmp_path / fig / "runs" / label
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(c.to_json())
+        (d / "metrics.jsonl").write_text("".join(json.dumps({"iteration": i + 1}) + "\n" for i in range(iters)))
+        return str(d)
+
+    out = str(tmp_path / "figB")
+    assert figures.identical_run(out, cfg) is None
+    partial = fake("figA", "her", cfg, n - 1)
+    assert figures.identical_run(out, cfg) == partial  # resumable where it is
+    fake("figC_quick", "her", cfg, n)  # the quick version is never borrowed by a full figure
+    fake("figD", "other", tiny(algo="her", seed=3), n)  # a different config is never borrowed
+    assert figures.identical_run(out, cfg) == partial
+    complete = fake("figE", "her_too", cfg, n)
+    assert figures.identical_run(out, cfg) == complete
