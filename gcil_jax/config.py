@@ -28,20 +28,25 @@ SCHEDULES: dict[str, dict] = {
     # env steps and 50k policy updates per iteration; 2 x 256 networks; Adam 1e-4.
     "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
                   chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
-                  critic_lr=1e-4, delta=0.1, lr_decay="none"),
+                  critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0),
     # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
     # benchmarks and of experiments/ (2 x 64 networks, constant learning rates).
     "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                  chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
-                 delta=0.3, lr_decay="none"),
-    # The training default: `fast`'s data and update rate with 2 x 128 networks and the
-    # actor/critic learning rates decayed linearly to 0 over the run (README, "Schedules":
-    # five seeds of Four Rooms goalGAIL end at 0.750 +- 0.049 coverage at 2.4M env steps,
-    # against 0.54 +- 0.05 for `fast` at 1.8M).
+                 delta=0.3, lr_decay="none", disc_relabel_p=None),
+    # The training default: `fast`'s data and update rate with 2 x 128 networks, the
+    # actor/critic learning rates decayed linearly to 0 over the run and D trained on agent
+    # samples without hindsight (README, "Schedules": all five Four Rooms goalGAIL seeds
+    # reach 0.8, best 0.831 +- 0.018, final 0.766 +- 0.036 at 2.4M env steps, against
+    # 0.54 +- 0.05 for `fast` at 1.8M).
     "tuned": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                   chunks_per_iter=5, hidden=(128, 128), disc_hidden=(128, 128), actor_lr=1e-3,
-                  critic_lr=1e-3, delta=0.3, lr_decay="linear"),
+                  critic_lr=1e-3, delta=0.3, lr_decay="linear", disc_relabel_p=0.0),
 }
+
+# Fields added after runs were first saved, with the value those older runs used.
+LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None}
+
 
 @dataclasses.dataclass(frozen=True)
 class Config:
@@ -99,8 +104,8 @@ class Config:
     disc_norm: bool = False  # feed D normalised states/goals (the authors' D saw raw inputs)
     # hindsight relabeling probability of the agent samples D is trained on; None: the
     # policy's (relabel_p for goalgail, 0 for gail).  The authors' code drew D's agent
-    # samples without hindsight (0).
-    disc_relabel_p: float | None = None
+    # samples without hindsight (0), the default.
+    disc_relabel_p: float | None = 0.0
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
     reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
     delta: float = 0.3
@@ -138,7 +143,8 @@ class Config:
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"unknown config keys: {', '.join(sorted(unknown))}")
-        d = dict(d)
+        # a run saved before a field existed behaved as these values, whatever today's default
+        d = {**{k: v for k, v in LEGACY.items() if k not in d}, **d}
         for k in ("hidden", "disc_hidden"):
             if k in d:
                 d[k] = tuple(d[k])

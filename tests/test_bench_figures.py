@@ -119,8 +119,15 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     cfg = _train_config(build_parser().parse_args(["train"]))
     assert cfg == with_schedule(Config(), "tuned") and cfg.schedule == "tuned"
     assert cfg.hidden == (128, 128) and cfg.lr_decay == "linear" and cfg.total_steps == 2_400_000
+    assert cfg.disc_relabel_p == 0.0
     fast = _train_config(build_parser().parse_args(["train", "--schedule", "fast"]))
     assert fast.hidden == (64, 64) and fast.lr_decay == "none" and fast.schedule == "fast"
+    assert fast.disc_relabel_p is None
+    # a config.json saved before lr_decay / disc_relabel_p existed keeps the behaviour it was run with
+    old = json.loads(fast.to_json())
+    for k in ("lr_decay", "lr_final", "disc_relabel_p"):
+        old.pop(k)
+    assert Config.from_dict(dict(old, hidden=[128, 128])) == dataclasses.replace(fast, hidden=(128, 128))
     # a flag that leaves the preset marks the run custom
     assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
