@@ -94,8 +94,8 @@ def parser() -> argparse.ArgumentParser:
                         "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1); "
                         "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
                         "Adam 1e-3, delta 0.3, constant learning rates (the benchmarks' and figures' preset); "
-                        "tuned: fast with 2x128 networks and the actor/critic learning rates decayed linearly to 0 "
-                        "over --total-steps (default tuned)")
+                        "tuned: fast with 2x128 networks, the actor/critic learning rates decayed linearly to 0 "
+                        "over --total-steps and D's agent samples not hindsight-relabeled (default tuned)")
     t.add_argument("--n-envs", type=_positive_int, default=None, help="parallel envs (episodes) per cycle (overrides the schedule)")
     t.add_argument("--updates-per-cycle", type=_positive_int, default=None, help="gradient updates per cycle (overrides the schedule)")
     t.add_argument("--cycles-per-chunk", type=_positive_int, default=None, help="cycles per compiled chunk (overrides the schedule)")
@@ -129,7 +129,8 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
     t.add_argument("--disc-relabel-p", type=_prob, default=None,
                    help="hindsight relabeling probability of the agent samples the discriminator trains on "
-                        "(default: the policy's, --relabel-p for goalgail and 0 for gail; the authors' code: 0)")
+                        "(default 0, as in the authors' code; --schedule fast: the policy's, --relabel-p for goalgail "
+                        "and 0 for gail)")
     t.add_argument("--disc-hidden", type=_hidden, default=None, help="hidden layer sizes of the discriminator (default: as --hidden)")
     t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
     t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")

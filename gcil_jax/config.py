@@ -5,7 +5,8 @@ presets exist: ``paper`` (1 rollout + 200 updates per cycle, 250 cycles = one 75
 iteration, as in the authors' code), ``fast`` (more parallel envs per cycle, fewer
 updates per env step, 2 x 64 networks: reaches coverage sooner in wall-clock time on a
 CPU; the benchmarks' and figures' preset) and ``tuned`` (the default: ``fast`` with 2 x 128
-networks and linearly decayed learning rates).  See README, "Schedules".
+networks, linearly decayed learning rates and D trained on agent samples without
+hindsight).  See README, "Schedules".
 """
 from __future__ import annotations
 
