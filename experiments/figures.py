@@ -235,6 +235,9 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         if cfg.algo == "bc":  # no env steps: as many updates as the env methods make in the budget
             cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, make_env(base)))
         run_dir = identical_run(out, cfg) or os.path.join(out, "runs", label)
+        if os.path.exists(os.path.join(run_dir, "config.json")) and not _same_config(run_dir, cfg):
+            raise ValueError(f"{run_dir} holds a run with another configuration (other --seeds, --total-steps or "
+                             "--schedule?); give a new --out folder rather than overwrite it")
         unit = "updates" if cfg.algo == "bc" else "env steps"
         log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} {unit} -> {run_dir}")
         t = time.perf_counter()
@@ -335,9 +338,10 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
     p.add_argument("--seeds", type=int, default=None, help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")
     p.add_argument("--total-steps", type=int, default=None, help="env steps per run (default: per task, see BUDGET)")
-    p.add_argument("--schedule", choices=("fast", "paper"), default="fast",
-                   help="schedule preset (default fast, 2x64 networks and constant learning rates: the committed figures)")
-    p.add_argument("--out", default=None, help="output folder (default results/figures/ENV/NAME[_quick])")
+    p.add_argument("--schedule", choices=("fast", "tuned", "paper"), default="fast",
+                   help="schedule preset (default fast, 2x64 networks and constant learning rates: the committed figures; tuned: the training default)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/figures/ENV/NAME[_SCHEDULE][_quick], no _SCHEDULE for fast)")
     p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
     a = p.parse_args(argv)
     if a.name == "report":
@@ -360,11 +364,15 @@ def main(argv=None) -> int:
                     if a.name == "all" or len(envs) > 1:
                         continue
                     p.error(f"{name} draws Four Rooms maps; it has no {env} version")
-                out = a.out or os.path.join(a.root, env, name + ("_quick" if a.quick else ""))
+                tag = "" if a.schedule == "fast" else f"_{a.schedule}"
+                out = a.out or os.path.join(a.root, env, name + tag + ("_quick" if a.quick else ""))
                 run_figure(name, env, out, base_config(env, a.quick, a.seeds, a.total_steps, a.schedule), command)
     except KeyboardInterrupt as e:
         print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
+    except ValueError as e:
+        print(f"experiments.figures: error: {e}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -155,3 +155,13 @@ def test_identical_run_is_found_in_sibling_figures_and_prefers_complete_ones(tmp
     assert figures.identical_run(out, cfg) == partial
     complete = fake("figE", "her_too", cfg, n)
     assert figures.identical_run(out, cfg) == complete
+
+
+def test_a_figure_never_overwrites_a_run_with_another_config(tmp_path, capsys):
+    d = tmp_path / "fig6" / "runs" / "goalgail"
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(tiny(algo="goalgail").to_json())
+    assert figures.main(["fig6", "--out", str(tmp_path / "fig6"), "--seeds", "1", "--total-steps", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "another configuration" in err and "Traceback" not in err
+    assert json.loads((d / "config.json").read_text())["hidden"] == [32, 32]  # left as it was
