@@ -100,15 +100,15 @@ def identical_run(out: str, cfg: Config) -> str | None:
     quick = me.endswith("_quick")
     figs = [me] + sorted(f for f in (os.listdir(parent) if os.path.isdir(parent) else [])
                          if f != me and f.endswith("_quick") == quick)
-    found = []
+    found, n = [], None
     for fig in figs:
         runs = os.path.join(parent, fig, "runs")
         for label in sorted(os.listdir(runs)) if os.path.isdir(runs) else []:
             d = os.path.join(runs, label)
             if _same_config(d, cfg):
+                n = _n_iters(cfg) if n is None else n
                 rows = _rows(os.path.join(d, "metrics.jsonl"))
-                done = bool(rows) and rows[-1].get("iteration", 0) >= _n_iters(cfg)
-                found.append((not done, d))
+                found.append((not (rows and rows[-1].get("iteration", 0) >= n), d))
     return min(found, key=lambda x: x[0])[1] if found else None
 
 
@@ -228,12 +228,13 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
     os.makedirs(out, exist_ok=True)
     t0 = time.perf_counter()
     res: dict[str, list[dict]] = {}
-    horizon = make_env(base).horizon
+    base_env = make_env(base)
+    horizon = base_env.horizon
     run_dirs = {}
     for label, kw in variants(name, env):
         cfg = dataclasses.replace(base, **kw).validate()
         if cfg.algo == "bc":  # no env steps: as many updates as the env methods make in the budget
-            cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, make_env(base)))
+            cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, base_env))
         run_dir = identical_run(out, cfg) or os.path.join(out, "runs", label)
         if os.path.exists(os.path.join(run_dir, "config.json")) and not _same_config(run_dir, cfg):
             raise ValueError(f"{run_dir} holds a run with another configuration (other --seeds, --total-steps or "

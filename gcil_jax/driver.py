@@ -101,9 +101,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     with open(cfg_path, "w") as f:
         f.write(cfg.to_json())
     env, demos, fns = build(cfg)
-    n_iters = train_lib.n_iters(cfg, env)
-    if max_iters is not None:
-        n_iters = min(n_iters, max_iters)
+    full_iters = train_lib.n_iters(cfg, env)
+    n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
     mgr = ckpt.manager(os.path.join(out, "checkpoints"))
 
     learner = fns.init(_seed_ids(cfg))
@@ -212,7 +211,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                                "elapsed": elapsed()})
                 status = "interrupted"
                 break
-        if it >= n_iters and max_iters is not None and n_iters < train_lib.n_iters(cfg, env):
+        if it >= n_iters and n_iters < full_iters:
             status = "stopped"
     finally:
         bar.close()
