@@ -1,6 +1,6 @@
 """What does a trained Block Pusher policy do?  ``python -m experiments.block_pusher_probe RUN_DIR``
 
-Rolls the run's deterministic policy (seed index 0) out on the task's evaluation goals and
+Rolls the run's deterministic policy (``--seed-index``, default 0) out on the task's evaluation goals and
 prints: how often and how far the block moved, in which direction, how close the agent
 got to its own (a, b) goal, and the discriminator's mean logit on the expert's
 transitions against the policy's (gail / goalgail runs).  Used for issue 4's diagnosis
