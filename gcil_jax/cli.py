@@ -117,6 +117,10 @@ def parser() -> argparse.ArgumentParser:
                    help="replay capacity in episodes per seed (default: 1e6 transitions' worth)")
     t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
     t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
+    t.add_argument("--expert-replay", action=argparse.BooleanOptionalAction, default=None,
+                   help="put expert-batch-size expert transitions (relabeled) into every critic and actor-Q batch, "
+                        "as Algorithm 1 and the authors' code do for bc_her, gail and goalgail; needs expert actions "
+                        f"(default {'on' if d.expert_replay else 'off'})")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
     t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
     t.add_argument("--disc-input", choices=DISC_INPUTS, default=None,

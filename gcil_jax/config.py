@@ -46,7 +46,7 @@ SCHEDULES: dict[str, dict] = {
 }
 
 # Fields added after runs were first saved, with the value those older runs used.
-LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None}
+LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +85,10 @@ class Config:
     relabel_p: float = 0.8
     expert_relabel: bool = True
     expert_relabel_p: float = 1.0  # Algorithm 1 relabels every expert transition
+    # expert transitions (expert_batch_size of them, relabeled like D's) join the agent's in
+    # the critic and actor-Q batch (Algorithm 1 fits Q on both; the authors' code did so for
+    # bc_her, gail and goalgail).  Needs expert actions: Q(s, a, g).
+    expert_replay: bool = False
     # demonstrations
     n_demos: int = 20
     demo_seed: int = 0  # built-in demos; independent of the training seeds
@@ -133,7 +137,12 @@ class Config:
     @property
     def needs_actions(self) -> bool:
         """Whether expert actions are read anywhere (BC losses, or an (s,a,g) discriminator)."""
-        return self.uses_bc or (self.uses_disc and self.disc_input == "sag")
+        return self.uses_bc or (self.uses_disc and self.disc_input == "sag") or self.expert_replay_on
+
+    @property
+    def expert_replay_on(self) -> bool:
+        """Whether expert transitions join the critic/actor batch (env algorithms with demos)."""
+        return self.expert_replay and self.uses_env and self.uses_demos
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)

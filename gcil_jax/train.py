@@ -120,6 +120,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
     agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
+    expert_replay = cfg.expert_replay_on
     rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
     def feats_of(norm: Normalizer, obs, action, next_obs, goal):
         if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
@@ -180,7 +181,9 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         ka, ke = jax.random.split(key)
         info = {}
         batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
-        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc else None
+        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc or expert_replay else None
+        if expert_replay:  # Algorithm 1: Q is fitted (and pi improved) on agent + expert rows
+            batch = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), batch, expert)
         beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
@@ -194,7 +197,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         if cfg.algo == "bc":
             beta = jnp.ones(())
         (_, ainfo), grads = jax.value_and_grad(actor_loss, has_aux=True)(
-            learner.actor, critic, nets, learner.norm, batch, expert, beta, cfg.q_filter,
+            learner.actor, critic, nets, learner.norm, batch, expert if cfg.uses_bc else None, beta, cfg.q_filter,
             cfg.action_l2, use_q=use_env)
         upd, actor_opt = actor_tx.update(grads, learner.actor_opt, learner.actor)
         info.update(ainfo)

@@ -120,9 +120,10 @@ def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos
     for x, y in zip(jax.tree.leaves((a.learner.actor, a.learner.disc, a.learner.critic)),
                     jax.tree.leaves((b.learner.actor, b.learner.disc, b.learner.critic))):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    for algo, kind in (("bc", "ssg"), ("bc_her", "ssg"), ("goalgail", "sag")):
+    for algo, kind, er in (("bc", "ssg", False), ("bc_her", "ssg", False), ("goalgail", "sag", False),
+                           ("goalgail", "ssg", True)):  # --expert-replay puts expert (s, a) into Q's batch
         with pytest.raises(dm.DemoFileError, match="needs expert actions"):
-            run(tiny(algo=algo, disc_input=kind, demos=so), str(tmp_path / "c"), **quiet)
+            run(tiny(algo=algo, disc_input=kind, demos=so, expert_replay=er), str(tmp_path / "c"), **quiet)
 
 
 def test_noisy_expert_matches_eps_and_sigma(env):
@@ -164,3 +165,33 @@ def test_discriminator_agent_samples_use_disc_relabel_p(env, demos, monkeypatch,
     jax.eval_shape(fns.disc_update_one, one, jax.random.PRNGKey(1))
     agent_draws = [p for n, p in seen if n == 24][:1]  # the agent batch is drawn first
     assert agent_draws == [pytest.approx(want)]
+
+
+@pytest.mark.parametrize("algo,expert_replay,want", [("goalgail", True, (48, 48, None)), ("goalgail", False, (32, 32, None)),
+                                                   ("bc_her", True, (48, 48, 16)), ("bc_her", False, (32, 32, 16)),
+                                                   ("her", True, (32, 32, None))])
+def test_expert_replay_puts_expert_rows_into_the_q_batch(env, demos, monkeypatch, algo, expert_replay, want):
+    """--expert-replay: the critic and the actor's Q term see batch + expert rows (Algorithm 1);
+    the BC term still sees only the expert rows; HER has no demos, so nothing changes.
+    Traced abstractly: nothing is compiled."""
+    import gcil_jax.train as tr
+
+    seen = {}
+    real_c, real_a = tr.critic_loss, tr.actor_loss
+
+    def critic_spy(params, ta, tc, nets, norm, batch, *a):
+        seen["critic"] = batch.obs.shape[0]
+        return real_c(params, ta, tc, nets, norm, batch, *a)
+
+    def actor_spy(params, critic, nets, norm, batch, expert, *a, **k):
+        seen["actor"], seen["bc"] = batch.obs.shape[0], None if expert is None else expert.obs.shape[0]
+        return real_a(params, critic, nets, norm, batch, expert, *a, **k)
+
+    monkeypatch.setattr(tr, "critic_loss", critic_spy)
+    monkeypatch.setattr(tr, "actor_loss", actor_spy)
+    cfg = tiny(algo=algo, expert_replay=expert_replay, batch_size=32, expert_batch_size=16).validate()
+    fns = make_train(cfg, env, demos if cfg.uses_demos else None)
+    learner = jax.eval_shape(fns.init, jnp.arange(1))
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), learner)
+    jax.eval_shape(fns.update_one, one, jax.random.PRNGKey(1))
+    assert (seen["critic"], seen["actor"], seen["bc"]) == want
