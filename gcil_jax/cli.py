@@ -117,6 +117,9 @@ def parser() -> argparse.ArgumentParser:
                    help="replay capacity in episodes per seed (default: 1e6 transitions' worth)")
     t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
     t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
+    t.add_argument("--expert-relabel-p", type=_prob, default=None,
+                   help=f"probability that an expert sample's goal is relabeled (default {d.expert_relabel_p}: every one, "
+                        "Algorithm 1; the authors' code: 0.8, their 'future' strategy with replay_k 4)")
     t.add_argument("--expert-replay", action=argparse.BooleanOptionalAction, default=None,
                    help="put expert-batch-size expert transitions (relabeled) into every critic and actor-Q batch, "
                         "as Algorithm 1 and the authors' code do for bc_her, gail and goalgail; needs expert actions "
