@@ -135,7 +135,7 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
         arrays["actions"] = actions
     elif require_actions:
         raise DemoFileError(f"demo file {path!r} has no 'actions' (state-only), but {what} needs expert actions; "
-                            "state-only demos train goalgail/gail with --disc-input sg or ssg")
+                            "state-only demos train goalgail/gail with --disc-input sg or ssg and --no-expert-replay")
     else:
         actions = np.zeros((n, T, env.act_dim), np.float32)
     for k, v in arrays.items():

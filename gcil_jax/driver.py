@@ -47,7 +47,8 @@ def load_demos(cfg: Config, env):
         return None
     if cfg.demos:
         eps, _ = dm.load(cfg.demos, env, require_actions=cfg.needs_actions,
-                         what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else ""))
+                         what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
+                         + (" --expert-replay" if cfg.expert_replay_on else ""))
         return eps
     return dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
 
