@@ -131,6 +131,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--reward-mix", choices=REWARD_MIXES, default=None,
                    help="original: r = delta*log D (the authors' logged Four Rooms runs); "
                         f"paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1) (default {d.reward_mix})")
+    t.add_argument("--terminate-at-success", action=argparse.BooleanOptionalAction, default=None,
+                   help="cut the critic's bootstrap where a transition reaches its (relabeled) goal (default on); "
+                        "--no-terminate-at-success: never, as in the authors' Block Pusher code, where with "
+                        "--reward-mix original the discriminator's reward alone trains the policy")
     t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
     t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")

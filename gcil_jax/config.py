@@ -46,7 +46,8 @@ SCHEDULES: dict[str, dict] = {
 }
 
 # Fields added after runs were first saved, with the value those older runs used.
-LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False}
+LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
+                          "terminate_at_success": True}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,6 +113,10 @@ class Config:
     # samples without hindsight (0), the default.
     disc_relabel_p: float | None = 0.0
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
+    # episodes terminate at success: the critic's bootstrap is cut where a transition reaches
+    # its (relabeled) goal.  False: never (the authors' Block Pusher code, her_use_eps=False,
+    # where no sampled transition counted as a success: D's reward alone trained the policy)
+    terminate_at_success: bool = True
     reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
     delta: float = 0.3
     delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)

@@ -1,5 +1,7 @@
 """goalGAIL: the discriminator, its gradient penalty, input variants, rewards, state-only
 demos and the sub-optimal expert."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -104,6 +106,11 @@ def test_reward_uses_the_relabeled_goal(env, demos):
             nd = np.asarray(done) == 0
             assert not np.allclose(np.asarray(r)[nd], np.asarray(r2)[nd])
             assert float(r2.max()) <= 0.0  # log D <= 0 and no success
+            # --no-terminate-at-success: the same rewards, but no transition ends the episode
+            fns_nt = make_train(dataclasses.replace(cfg, terminate_at_success=False), env, demos)
+            r3, done3 = fns_nt.reward(one, batch)
+            np.testing.assert_allclose(np.asarray(r3), np.asarray(r), rtol=1e-6)
+            assert float(done3.max()) == 0.0
 
 
 def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos):
