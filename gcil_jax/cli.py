@@ -8,7 +8,8 @@ import os
 import sys
 import time
 
-from gcil_jax.config import ALGOS, DISC_INPUTS, PHYSICS, LR_DECAYS, REWARD_MIXES, SCHEDULES, Config, with_schedule
+from gcil_jax.config import (ALGOS, DISC_INPUTS, LR_DECAYS, PHYSICS, REWARD_MIXES, SCHEDULES, TRAIN_SUCCESS, Config,
+                             with_schedule)
 
 _SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
@@ -131,10 +132,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--reward-mix", choices=REWARD_MIXES, default=None,
                    help="original: r = delta*log D (the authors' logged Four Rooms runs); "
                         f"paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1) (default {d.reward_mix})")
-    t.add_argument("--terminate-at-success", action=argparse.BooleanOptionalAction, default=None,
-                   help="cut the critic's bootstrap where a transition reaches its (relabeled) goal (default on); "
-                        "--no-terminate-at-success: never, as in the authors' Block Pusher code, where with "
-                        "--reward-mix original the discriminator's reward alone trains the policy")
+    t.add_argument("--train-success", choices=TRAIN_SUCCESS, default=None,
+                   help="training success (indicator reward and termination) of a sampled transition: threshold = "
+                        "the task's test; exact = only goal == next achieved goal, the paper's 1[s_{t+1} == g] and "
+                        f"the authors' Block Pusher code (default {d.train_success}; evaluation always uses the task's test)")
     t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
     t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
     t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")

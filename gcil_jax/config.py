@@ -23,6 +23,7 @@ DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
 PHYSICS = ("auto", "mjx", "mujoco")
 LR_DECAYS = ("none", "linear", "cosine")
+TRAIN_SUCCESS = ("threshold", "exact")
 
 SCHEDULES: dict[str, dict] = {
     # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
@@ -47,7 +48,7 @@ SCHEDULES: dict[str, dict] = {
 
 # Fields added after runs were first saved, with the value those older runs used.
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
-                          "terminate_at_success": True}
+                          "train_success": "threshold"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,10 +114,12 @@ class Config:
     # samples without hindsight (0), the default.
     disc_relabel_p: float | None = 0.0
     gp_weight: float = 10.0  # 0 switches the gradient penalty off
-    # episodes terminate at success: the critic's bootstrap is cut where a transition reaches
-    # its (relabeled) goal.  False: never (the authors' Block Pusher code, her_use_eps=False,
-    # where no sampled transition counted as a success: D's reward alone trained the policy)
-    terminate_at_success: bool = True
+    # what counts as a training success (the indicator reward and the episode's termination)
+    # for a sampled transition and its (relabeled) goal: "threshold", the task's success test
+    # (Four Rooms: within 1.0); "exact", only g == the next achieved goal, the paper's
+    # 1[s_{t+1} == g] (the authors' Block Pusher code, her_use_eps=False).  Evaluation always
+    # uses the task's test.
+    train_success: str = "threshold"
     reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
     delta: float = 0.3
     delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)
@@ -191,6 +194,8 @@ class Config:
             raise ValueError(f"lr-final must be in [0, 1], got {self.lr_final}")
         if self.disc_input not in DISC_INPUTS:
             raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
+        if self.train_success not in TRAIN_SUCCESS:
+            raise ValueError(f"unknown train-success {self.train_success!r}; choose from {', '.join(TRAIN_SUCCESS)}")
         if self.reward_mix not in REWARD_MIXES:
             raise ValueError(f"unknown reward-mix {self.reward_mix!r}; choose from {', '.join(REWARD_MIXES)}")
         if self.disc_updates_per_cycle < 0 or self.disc_batch_size < 1:

@@ -115,8 +115,6 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     else:
         w_task = 1.0
         clip_lo, clip_hi = 0.0, w_task  # rewards are 1[success] in [0, w_task]
-    if not cfg.terminate_at_success:  # no termination: a success can repeat every step
-        clip_hi = w_task / (1.0 - gamma)
     if use_demos and demos is None:
         raise ValueError(f"algo {cfg.algo!r} needs demonstrations")
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
@@ -170,14 +168,17 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     # ---------------------------------------------------------------- rewards at sampling time
     def reward_fn(learner: Learner, batch: rb.Transition):
         """``w_task * 1[success] + delta * log D`` for the batch's (relabeled) goals, with the
-        current discriminator; ``done`` = success (episodes terminate there), or never with
-        ``terminate_at_success=False``."""
-        success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
+        current discriminator; ``done`` = success (episodes terminate there).  With
+        ``train_success="exact"`` only ``goal == next achieved goal`` is a success."""
+        if cfg.train_success == "exact":
+            success = jnp.all(jnp.abs(batch.next_ag - batch.goal) < 1e-6, axis=-1).astype(jnp.float32)
+        else:
+            success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
         reward = w_task * success
         if use_disc:
             delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
             reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(learner.norm, batch))
-        return reward, success if cfg.terminate_at_success else jnp.zeros_like(success)
+        return reward, success
 
     # ---------------------------------------------------------------- one update
     def update(learner: Learner, key):

@@ -106,11 +106,13 @@ def test_reward_uses_the_relabeled_goal(env, demos):
             nd = np.asarray(done) == 0
             assert not np.allclose(np.asarray(r)[nd], np.asarray(r2)[nd])
             assert float(r2.max()) <= 0.0  # log D <= 0 and no success
-            # --no-terminate-at-success: the same rewards, but no transition ends the episode
-            fns_nt = make_train(dataclasses.replace(cfg, terminate_at_success=False), env, demos)
-            r3, done3 = fns_nt.reward(one, batch)
-            np.testing.assert_allclose(np.asarray(r3), np.asarray(r), rtol=1e-6)
-            assert float(done3.max()) == 0.0
+            # --train-success exact: only goal == next achieved goal succeeds (the paper's indicator)
+            fns_ex = make_train(dataclasses.replace(cfg, train_success="exact"), env, demos)
+            near = batch._replace(goal=batch.next_ag + 0.5)  # within 1.0: a threshold success
+            exact = batch._replace(goal=batch.next_ag)
+            assert float(fns.reward(one, near)[1].min()) == 1.0
+            assert float(fns_ex.reward(one, near)[1].max()) == 0.0
+            assert float(fns_ex.reward(one, exact)[1].min()) == 1.0
 
 
 def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos):
