@@ -123,9 +123,10 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     fast = _train_config(build_parser().parse_args(["train", "--schedule", "fast"]))
     assert fast.hidden == (64, 64) and fast.lr_decay == "none" and fast.schedule == "fast"
     assert fast.disc_relabel_p is None
-    # a config.json saved before lr_decay / disc_relabel_p existed keeps the behaviour it was run with
+    # a config.json saved before lr_decay / disc_relabel_p / expert_replay / train_success existed
+    # keeps the behaviour it was run with
     old = json.loads(fast.to_json())
-    for k in ("lr_decay", "lr_final", "disc_relabel_p"):
+    for k in ("lr_decay", "lr_final", "disc_relabel_p", "expert_replay", "train_success"):
         old.pop(k)
     assert Config.from_dict(dict(old, hidden=[128, 128])) == dataclasses.replace(fast, hidden=(128, 128))
     # a flag that leaves the preset marks the run custom
