@@ -144,7 +144,8 @@ class Config:
 
     @property
     def needs_actions(self) -> bool:
-        """Whether expert actions are read anywhere (BC losses, or an (s,a,g) discriminator)."""
+        """Whether expert actions are read anywhere (BC losses, an (s,a,g) discriminator, or
+        expert transitions in the critic's batch)."""
         return self.uses_bc or (self.uses_disc and self.disc_input == "sag") or self.expert_replay_on
 
     @property
