@@ -44,9 +44,7 @@ def probe(run_dir: str, seed_index: int = 0) -> dict:
 
         demos = load_demos(cfg, env)
         do = np.asarray(demos.obs)
-        da = np.zeros(do[:, :-1].shape[:2] + (env.act_dim,), np.float32) if demos.actions is None \
-            else np.asarray(demos.actions)
-        out["disc_logit_expert"] = logits(do, da, np.asarray(demos.goal))
+        out["disc_logit_expert"] = logits(do, np.asarray(demos.actions), np.asarray(demos.goal))
         out["disc_logit_policy"] = logits(obs, np.asarray(eps.actions), g)
     return out
 
