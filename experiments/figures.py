@@ -138,9 +138,11 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     return res.rows
 
 
-def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, schedule: str) -> Config:
+def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, schedule: str,
+                eval_noise: float = 0.0) -> Config:
     s, t = BUDGET[env]["quick" if quick else "full"]
-    return dataclasses.replace(with_schedule(Config(env=env), schedule), seeds=seeds or s, total_steps=total_steps or t)
+    return dataclasses.replace(with_schedule(Config(env=env), schedule), seeds=seeds or s, total_steps=total_steps or t,
+                               eval_noise=eval_noise)
 
 
 def _bc_to_env_axis(rows: list[dict], cfg: Config, horizon: int) -> list[dict]:
@@ -341,6 +343,8 @@ def main(argv=None) -> int:
     p.add_argument("--total-steps", type=int, default=None, help="env steps per run (default: per task, see BUDGET)")
     p.add_argument("--schedule", choices=("fast", "tuned", "paper"), default="fast",
                    help="schedule preset (default fast, 2x64 networks and constant learning rates: the committed figures; tuned: the training default)")
+    p.add_argument("--eval-noise", type=float, default=0.0,
+                   help="Gaussian action noise during evaluation (default 0; the authors' protocol: 0.15)")
     p.add_argument("--out", default=None,
                    help="output folder (default results/figures/ENV/NAME[_SCHEDULE][_quick], no _SCHEDULE for fast)")
     p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
@@ -354,6 +358,8 @@ def main(argv=None) -> int:
         p.error(f"unknown env {(bad or [a.env])[0]!r}; choose from {', '.join(ENVS)} or all")
     if (a.seeds is not None and a.seeds < 1) or (a.total_steps is not None and a.total_steps < 1):
         p.error("--seeds and --total-steps must be >= 1")
+    if not 0.0 <= a.eval_noise <= 1.0:
+        p.error(f"--eval-noise must be in [0, 1], got {a.eval_noise}")
     names = FIGURES if a.name == "all" else (a.name,)
     if a.out and (len(names) > 1 or len(envs) > 1):
         p.error("--out takes one figure and one env")
@@ -367,7 +373,7 @@ def main(argv=None) -> int:
                     p.error(f"{name} draws Four Rooms maps; it has no {env} version")
                 tag = "" if a.schedule == "fast" else f"_{a.schedule}"
                 out = a.out or os.path.join(a.root, env, name + tag + ("_quick" if a.quick else ""))
-                run_figure(name, env, out, base_config(env, a.quick, a.seeds, a.total_steps, a.schedule), command)
+                run_figure(name, env, out, base_config(env, a.quick, a.seeds, a.total_steps, a.schedule, a.eval_noise), command)
     except KeyboardInterrupt as e:
         print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
