@@ -108,6 +108,11 @@ def test_figure_cli_rejects_bad_input(capsys):
     with pytest.raises(SystemExit):
         figures.main(["fig2", "--env", "block_pusher"])
     assert "Four Rooms" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        figures.main(["fig3", "--eval-noise", "-0.1"])
+    assert "--eval-noise must be in [0, 1]" in capsys.readouterr().err
+    # the flag reaches the runs' config (the authors evaluated with noise 0.15)
+    assert figures.base_config("four_rooms", True, None, None, "paper", 0.15).eval_noise == 0.15
 
 
 def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
