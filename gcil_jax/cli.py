@@ -8,7 +8,8 @@ import os
 import sys
 import time
 
-from gcil_jax.config import (ALGOS, DISC_INPUTS, LR_DECAYS, PHYSICS, REWARD_MIXES, SCHEDULES, TRAIN_SUCCESS, Config,
+from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INITS, PHYSICS, REWARD_MIXES, SCHEDULES,
+                             TRAIN_SUCCESS, Config,
                              with_schedule)
 
 _SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
@@ -110,6 +111,13 @@ def parser() -> argparse.ArgumentParser:
                    help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay}; none with --schedule fast or paper)")
     t.add_argument("--lr-final", type=_prob, default=None, help=f"final learning rate as a fraction of the initial (default {d.lr_final})")
     t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
+    t.add_argument("--net-init", choices=NET_INITS, default=None,
+                   help=f"actor/critic weight init: lecun (flax's default), glorot (TF1's default, the authors' code), "
+                        f"orthogonal (default {d.net_init})")
+    t.add_argument("--goal-norm", choices=GOAL_NORMS, default=None,
+                   help="what the goal normaliser is fed: achieved = every achieved goal of each episode and its goal; "
+                        "desired = each episode's desired goal (the authors' gail and goalgail); auto = desired for "
+                        f"gail/goalgail, achieved otherwise (default {d.goal_norm})")
     t.add_argument("--action-l2", type=_nonneg, default=None,
                    help=f"weight of the actor's action penalty mean(pi^2) (default {d.action_l2}; OpenAI baselines' HER uses 1.0)")
     t.add_argument("--polyak-per-update", action=argparse.BooleanOptionalAction, default=None,
@@ -145,6 +153,9 @@ def parser() -> argparse.ArgumentParser:
                         "and 0 for gail)")
     t.add_argument("--disc-hidden", type=_hidden, default=None, help="hidden layer sizes of the discriminator (default: as --hidden)")
     t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
+    t.add_argument("--disc-init", choices=NET_INITS, default=None,
+                   help=f"discriminator weight init: lecun (flax's default), orthogonal (gain 1, the authors' D), glorot "
+                        f"(default {d.disc_init})")
     t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
     t.add_argument("--disc-norm", action=argparse.BooleanOptionalAction, default=None,
                    help="feed the discriminator normalised states and goals (the authors' saw raw inputs)")

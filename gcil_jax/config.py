@@ -24,6 +24,8 @@ REWARD_MIXES = ("original", "paper")
 PHYSICS = ("auto", "mjx", "mujoco")
 LR_DECAYS = ("none", "linear", "cosine")
 TRAIN_SUCCESS = ("threshold", "exact")
+NET_INITS = ("lecun", "glorot", "orthogonal")
+GOAL_NORMS = ("achieved", "desired", "auto")
 
 SCHEDULES: dict[str, dict] = {
     # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
@@ -48,7 +50,8 @@ SCHEDULES: dict[str, dict] = {
 
 # Fields added after runs were first saved, with the value those older runs used.
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
-                          "train_success": "threshold"}
+                          "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
+                          "goal_norm": "achieved"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +76,7 @@ class Config:
     critic_lr: float = 1e-3
     lr_decay: str = "linear"  # actor/critic learning rates over the run: none, linear or cosine to lr_final
     lr_final: float = 0.0  # final learning rate as a fraction of the initial one
+    net_init: str = "lecun"  # actor/critic weights: lecun (flax default), glorot (TF1's, the authors'), orthogonal
     polyak: float = 0.95
     polyak_per_update: bool = False  # False: once per cycle (the authors' code)
     batch_size: int = 256
@@ -81,6 +85,11 @@ class Config:
     noise_eps: float = 0.15
     action_l2: float = 0.0
     norm_clip: float = 5.0
+    # what the goal normaliser's running stats are fed: "achieved", every achieved goal of
+    # each episode plus its goal; "desired", each episode's desired goal, once per stored
+    # transition (the authors' GAIL/goalGAIL, whose normaliser saw goals drawn without
+    # hindsight); "auto", desired for gail/goalgail and achieved for the others.
+    goal_norm: str = "achieved"
     gamma: float | None = None  # None: 1 - 1/horizon
     # replay and hindsight
     buffer_episodes: int = 0  # 0: 1e6 transitions' worth of episodes
@@ -105,6 +114,7 @@ class Config:
     # discriminator (gail, goalgail)
     disc_input: str = "ssg"  # (s, s', g) as in the authors' code: state-only
     disc_hidden: tuple[int, ...] = (128, 128)
+    disc_init: str = "lecun"  # D's weights: lecun (flax default) or orthogonal (gain 1, the authors' D), glorot
     disc_lr: float = 1e-3
     disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
     disc_batch_size: int = 256  # agent and expert samples each
@@ -195,6 +205,9 @@ class Config:
             raise ValueError(f"lr-final must be in [0, 1], got {self.lr_final}")
         if self.disc_input not in DISC_INPUTS:
             raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
+        for name, allowed in (("net_init", NET_INITS), ("disc_init", NET_INITS), ("goal_norm", GOAL_NORMS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"unknown {name.replace('_', '-')} {getattr(self, name)!r}; choose from {', '.join(allowed)}")
         if self.train_success not in TRAIN_SUCCESS:
             raise ValueError(f"unknown train-success {self.train_success!r}; choose from {', '.join(TRAIN_SUCCESS)}")
         if self.reward_mix not in REWARD_MIXES:

@@ -9,16 +9,25 @@ import jax.numpy as jnp
 from flax import struct
 
 
+# weight initialisers by name (``--net-init`` / ``--disc-init``); biases start at zero.
+# lecun: flax's default (lecun normal); glorot: Glorot/Xavier uniform (TF1's default, the
+# authors' actor and critic); orthogonal: gain 1 (the authors' discriminator).
+INITS: dict[str, Callable] = {"lecun": nn.initializers.lecun_normal(), "glorot": nn.initializers.glorot_uniform(),
+                              "orthogonal": nn.initializers.orthogonal(1.0)}
+
+
 class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     activation: Callable = nn.relu
+    weight_init: str = "lecun"
 
     @nn.compact
     def __call__(self, x):
+        k = INITS[self.weight_init]
         for h in self.hidden:
-            x = self.activation(nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
+            x = self.activation(nn.Dense(h, kernel_init=k)(x))
+        return nn.Dense(self.out, kernel_init=k)(x)
 
 
 class Actor(nn.Module):
@@ -26,20 +35,22 @@ class Actor(nn.Module):
 
     hidden: Sequence[int]
     act_dim: int
+    weight_init: str = "lecun"
 
     @nn.compact
     def __call__(self, obs, goal):
-        return jnp.tanh(MLP(self.hidden, self.act_dim)(jnp.concatenate([obs, goal], -1)))
+        return jnp.tanh(MLP(self.hidden, self.act_dim, weight_init=self.weight_init)(jnp.concatenate([obs, goal], -1)))
 
 
 class Critic(nn.Module):
     """Q(s, g, a) (inputs already normalised)."""
 
     hidden: Sequence[int]
+    weight_init: str = "lecun"
 
     @nn.compact
     def __call__(self, obs, goal, action):
-        return MLP(self.hidden, 1)(jnp.concatenate([obs, goal, action], -1))[..., 0]
+        return MLP(self.hidden, 1, weight_init=self.weight_init)(jnp.concatenate([obs, goal, action], -1))[..., 0]
 
 
 class Discriminator(nn.Module):
@@ -47,10 +58,11 @@ class Discriminator(nn.Module):
     authors' code); expert = real."""
 
     hidden: Sequence[int]
+    weight_init: str = "lecun"
 
     @nn.compact
     def __call__(self, x):
-        return MLP(self.hidden, 1, activation=nn.tanh)(x)[..., 0]
+        return MLP(self.hidden, 1, activation=nn.tanh, weight_init=self.weight_init)(x)[..., 0]
 
 
 def disc_features(kind: str, obs, action, next_obs, goal):
@@ -79,7 +91,7 @@ class RunningStats:
                    count=jnp.asarray(1e-4, jnp.float32))
 
     def update(self, x: jax.Array, weight: jax.Array | None = None) -> "RunningStats":
-        """Fold in rows of ``x`` (``[..., dim]``); ``weight`` masks rows out."""
+        """Fold in rows of ``x`` (``[..., dim]``); ``weight`` weighs rows (0 masks one out)."""
         x = x.reshape(-1, x.shape[-1])
         w = jnp.ones(x.shape[:1], jnp.float32) if weight is None else weight.reshape(-1).astype(jnp.float32)
         n = jnp.maximum(w.sum(), 1e-8)

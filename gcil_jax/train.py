@@ -93,17 +93,32 @@ def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
     return optax.cosine_decay_schedule(lr, n, alpha=cfg.lr_final)
 
 
+def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> Normalizer:
+    """Fold new episodes into the running statistics.  Observations: every stored state
+    (``obs[0..L]``).  Goals: every achieved goal and the episode's goal, or with
+    ``desired_goals`` only the episode's goal, weighted by its ``L`` stored transitions
+    (the authors' GAIL/goalGAIL normaliser, fed goals sampled without hindsight)."""
+    T = eps.actions.shape[1]
+    valid = jnp.arange(T + 1)[None, :] <= eps.length[:, None]
+    if desired_goals:
+        goal = norm.goal.update(eps.goal, eps.length.astype(jnp.float32))
+    else:
+        goal = norm.goal.update(jnp.concatenate([eps.ag, eps.goal[:, None]], 1),
+                                jnp.concatenate([valid, valid[:, :1]], 1))
+    return Normalizer(obs=norm.obs.update(eps.obs, valid), goal=goal)
+
+
 def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns:
     """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted)."""
     cfg.validate()
-    actor_mod = Actor(hidden=cfg.hidden, act_dim=env.act_dim)
-    critic_mod = Critic(hidden=cfg.hidden)
+    actor_mod = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
+    critic_mod = Critic(hidden=cfg.hidden, weight_init=cfg.net_init)
     nets = Nets(actor=lambda p, o, g: actor_mod.apply({"params": p}, o, g),
                 critic=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
                 norm_clip=cfg.norm_clip)
     actor_tx = optax.adam(lr_schedule(cfg, env, cfg.actor_lr))
     critic_tx = optax.adam(lr_schedule(cfg, env, cfg.critic_lr))
-    disc_mod = Discriminator(hidden=cfg.disc_hidden)
+    disc_mod = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
     disc_apply = lambda p, x: disc_mod.apply({"params": p}, x)
     disc_tx = optax.adam(cfg.disc_lr)
     gamma = env.gamma if cfg.gamma is None else cfg.gamma
@@ -121,6 +136,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
     expert_replay = cfg.expert_replay_on
+    goal_norm_desired = cfg.goal_norm == "desired" or (cfg.goal_norm == "auto" and cfg.algo in ("gail", "goalgail"))
     rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
     def feats_of(norm: Normalizer, obs, action, next_obs, goal):
         if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
@@ -235,11 +251,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         info = {}
         if use_env:
             eps, succ = collect_episodes(env, lambda o, g, k: explore(learner, o, g, k), k_roll, cfg.n_envs)
-            valid = jnp.arange(T + 1)[None, :] <= eps.length[:, None]
-            norm = Normalizer(obs=learner.norm.obs.update(eps.obs, valid),
-                              goal=learner.norm.goal.update(jnp.concatenate([eps.ag, eps.goal[:, None]], 1),
-                                                            jnp.concatenate([valid, valid[:, :1]], 1)))
-            learner = learner.replace(buffer=rb.add(learner.buffer, eps), norm=norm,
+            learner = learner.replace(buffer=rb.add(learner.buffer, eps),
+                                      norm=fold_episodes(learner.norm, eps, goal_norm_desired),
                                       env_steps=learner.env_steps + cfg.n_envs * T,
                                       rollouts=learner.rollouts + cfg.n_envs)
             info["train_success"] = jnp.mean(succ.astype(jnp.float32))

@@ -131,9 +131,13 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     # a config.json saved before lr_decay / disc_relabel_p / expert_replay / train_success existed
     # keeps the behaviour it was run with
     old = json.loads(fast.to_json())
-    for k in ("lr_decay", "lr_final", "disc_relabel_p", "expert_replay", "train_success"):
+    for k in ("lr_decay", "lr_final", "disc_relabel_p", "expert_replay", "train_success", "net_init", "disc_init",
+              "goal_norm"):
         old.pop(k)
     assert Config.from_dict(dict(old, hidden=[128, 128])) == dataclasses.replace(fast, hidden=(128, 128))
+    init = _train_config(build_parser().parse_args(["train", "--net-init", "glorot", "--disc-init", "orthogonal",
+                                                    "--goal-norm", "desired"]))
+    assert (init.net_init, init.disc_init, init.goal_norm) == ("glorot", "orthogonal", "desired")
     # a flag that leaves the preset marks the run custom
     assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them

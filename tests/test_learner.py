@@ -70,3 +70,50 @@ def test_bc_loss_falls_and_expert_relabeling_reaches_more_demo_states(env, demos
         _, succ = collect_episodes(env, pol, jax.random.PRNGKey(0), goals.shape[0], goals)
         rates[relabel] = float(succ.mean())
     assert rates[True] > rates[False] + 0.1, rates
+
+
+def test_goal_normaliser_fed_desired_goals_matches_a_weighted_numpy_oracle():
+    """--goal-norm desired: each episode's goal counted once per stored transition;
+    achieved: every achieved goal of the episode plus its goal.  Observations either way."""
+    from gcil_jax.networks import Normalizer
+    from gcil_jax.train import fold_episodes
+
+    rng = np.random.default_rng(0)
+    n, T = 5, 7
+    obs = rng.normal(size=(n, T + 1, 2)).astype(np.float32)
+    goal = rng.normal(loc=3.0, size=(n, 2)).astype(np.float32)
+    length = np.array([7, 3, 1, 5, 2])
+    eps = rb.Episodes(obs=jnp.asarray(obs), ag=jnp.asarray(obs), actions=jnp.zeros((n, T, 2)),
+                      goal=jnp.asarray(goal), length=jnp.asarray(length))
+    norm0 = Normalizer.create(2, 2)
+    want_g = np.repeat(goal, length, axis=0)  # one row per stored transition
+    got = fold_episodes(norm0, eps, desired_goals=True)
+    np.testing.assert_allclose(got.goal.mean, want_g.mean(0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(got.goal.var, want_g.var(0), rtol=1e-3, atol=1e-3)
+    ach = np.concatenate([np.concatenate([obs[i, :length[i] + 1], goal[i:i + 1]]) for i in range(n)])
+    got_a = fold_episodes(norm0, eps, desired_goals=False)
+    np.testing.assert_allclose(got_a.goal.mean, ach.mean(0), rtol=1e-4, atol=1e-4)
+    states = np.concatenate([obs[i, :length[i] + 1] for i in range(n)])
+    for g in (got, got_a):
+        np.testing.assert_allclose(g.obs.mean, states.mean(0), rtol=1e-4, atol=1e-4)
+
+
+def test_weight_inits_are_the_named_ones():
+    """--net-init / --disc-init: orthogonal kernels have orthonormal columns, glorot stays
+    within its uniform limit, lecun (flax's default) is the same as before."""
+    from gcil_jax.networks import Discriminator
+
+    x = jnp.zeros((1, 6))
+    k = jax.random.PRNGKey(0)
+    orth = Discriminator(hidden=(32, 32), weight_init="orthogonal").init(k, x)["params"]
+    W = np.asarray(orth["MLP_0"]["Dense_1"]["kernel"])  # 32 x 32
+    np.testing.assert_allclose(W.T @ W, np.eye(32), atol=1e-4)
+    glo = Discriminator(hidden=(32, 32), weight_init="glorot").init(k, x)["params"]
+    W0 = np.asarray(glo["MLP_0"]["Dense_0"]["kernel"])  # 6 x 32
+    lim = np.sqrt(6.0 / (6 + 32))
+    assert np.abs(W0).max() <= lim and np.abs(W0).max() > 0.8 * lim
+    lec = Discriminator(hidden=(32, 32)).init(k, x)["params"]
+    assert jax.tree.structure(lec) == jax.tree.structure(orth)  # same parameter names: old checkpoints load
+    L0 = np.asarray(lec["MLP_0"]["Dense_0"]["kernel"])
+    assert abs(L0.std() - 1 / np.sqrt(6)) < 0.2 / np.sqrt(6)  # lecun normal: variance 1 / fan_in
+    assert not np.allclose(W0, L0)
