@@ -93,7 +93,8 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps are taken from DIR/config.json)")
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
-                        "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1); "
+                        "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
+                        "Glorot actor/critic and orthogonal D init, goal stats from desired goals for gail/goalgail); "
                         "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
                         "Adam 1e-3, delta 0.3, constant learning rates (the benchmarks' and figures' preset); "
                         "tuned: fast with 2x128 networks, the actor/critic learning rates decayed linearly to 0 "

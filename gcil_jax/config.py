@@ -32,12 +32,16 @@ SCHEDULES: dict[str, dict] = {
     # env steps and 50k policy updates per iteration; 2 x 256 networks; Adam 1e-4.
     "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
                   chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
-                  critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0),
+                  critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0,
+                  # the authors' initialisers and goal normaliser (README, "Session 6": 3 seeds,
+                  # 0.56 coverage at 150k env steps against 0.33 with flax's lecun init)
+                  net_init="glorot", disc_init="orthogonal", goal_norm="auto"),
     # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
     # benchmarks and of experiments/ (2 x 64 networks, constant learning rates).
     "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                  chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
-                 delta=0.3, lr_decay="none", disc_relabel_p=None),
+                 delta=0.3, lr_decay="none", disc_relabel_p=None, net_init="lecun", disc_init="lecun",
+                 goal_norm="achieved"),
     # The training default: `fast`'s data and update rate with 2 x 128 networks, the
     # actor/critic learning rates decayed linearly to 0 over the run and D trained on agent
     # samples without hindsight (README, "Schedules": all five Four Rooms goalGAIL seeds
@@ -45,7 +49,8 @@ SCHEDULES: dict[str, dict] = {
     # 0.54 +- 0.05 for `fast` at 1.8M).
     "tuned": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                   chunks_per_iter=5, hidden=(128, 128), disc_hidden=(128, 128), actor_lr=1e-3,
-                  critic_lr=1e-3, delta=0.3, lr_decay="linear", disc_relabel_p=0.0),
+                  critic_lr=1e-3, delta=0.3, lr_decay="linear", disc_relabel_p=0.0, net_init="lecun",
+                  disc_init="lecun", goal_norm="achieved"),
 }
 
 # Fields added after runs were first saved, with the value those older runs used.
