@@ -168,6 +168,11 @@ class Config:
         """Whether expert transitions join the critic/actor batch (env algorithms with demos)."""
         return self.expert_replay and self.uses_env and self.uses_demos
 
+    @property
+    def goal_norm_desired(self) -> bool:
+        """Whether the goal normaliser is fed desired goals only (``goal_norm`` resolved)."""
+        return self.goal_norm == "desired" or (self.goal_norm == "auto" and self.algo in ("gail", "goalgail"))
+
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
 

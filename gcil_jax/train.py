@@ -136,7 +136,6 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
     expert_replay = cfg.expert_replay_on
-    goal_norm_desired = cfg.goal_norm == "desired" or (cfg.goal_norm == "auto" and cfg.algo in ("gail", "goalgail"))
     rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
     def feats_of(norm: Normalizer, obs, action, next_obs, goal):
         if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
@@ -252,7 +251,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         if use_env:
             eps, succ = collect_episodes(env, lambda o, g, k: explore(learner, o, g, k), k_roll, cfg.n_envs)
             learner = learner.replace(buffer=rb.add(learner.buffer, eps),
-                                      norm=fold_episodes(learner.norm, eps, goal_norm_desired),
+                                      norm=fold_episodes(learner.norm, eps, cfg.goal_norm_desired),
                                       env_steps=learner.env_steps + cfg.n_envs * T,
                                       rollouts=learner.rollouts + cfg.n_envs)
             info["train_success"] = jnp.mean(succ.astype(jnp.float32))

@@ -141,6 +141,7 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     paper = _train_config(build_parser().parse_args(["train", "--schedule", "paper"]))
     assert (paper.net_init, paper.disc_init, paper.goal_norm, paper.schedule) == ("glorot", "orthogonal", "auto", "paper")
     assert (cfg.net_init, cfg.disc_init, cfg.goal_norm) == ("lecun", "lecun", "achieved")  # the default keeps flax's
+    assert paper.goal_norm_desired and not dataclasses.replace(paper, algo="her").goal_norm_desired
     # a flag that leaves the preset marks the run custom
     assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
