@@ -164,7 +164,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--demo-sigma", type=_nonneg, default=None, help="built-in demos from a sub-optimal expert: Gaussian action noise std")
     t.add_argument("--eval-noise", type=_nonneg, default=None, help="Gaussian action noise during evaluation (0.15 = the original protocol; default 0: deterministic)")
     t.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar: one flushed line per evaluation instead (for logs and nohup)")
 
     e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
     e.add_argument("run_dir", metavar="RUN_DIR")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import os
 import signal
@@ -84,7 +85,7 @@ def _write_rows(out: str, rows: list[dict]) -> None:
 
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
-        tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = print,
+        tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = functools.partial(print, flush=True),
         plot: bool = True, stop_when: Callable[[dict], bool] | None = None) -> RunResult:
     """Train ``cfg`` into run directory ``out`` (continuing it when ``resume``).
 
@@ -200,6 +201,10 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
 
                     coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
                 bar.iteration(it, row)
+                if not progress:  # one line per evaluation instead of the bar (logs, nohup)
+                    per_seed = f" (seeds {' / '.join(f'{c:.3f}' for c in cov)})" if cfg.seeds > 1 else ""
+                    log(f"iteration {it}/{n_iters}: {env_steps:,} env steps, {updates:,} updates, "
+                        f"coverage {row['coverage']:.3f}{per_seed}, {elapsed():,.0f} s")
                 ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()})
                 if stop_when is not None and it < n_iters and stop_when(row):
                     status = "stopped"

@@ -92,6 +92,7 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     r = subprocess.run([sys.executable, "-m", "gcil_jax.cli", "train", "--resume", str(out), "--no-progress",
                         "--total-steps", str((done + 1) * 2400)], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
+    assert f"iteration {done + 1}/{done + 1}: {(done + 1) * 2400:,} env steps" in r.stdout  # --no-progress: a line per evaluation
     rows = [json.loads(x) for x in open(out / "metrics.jsonl")]
     assert [x["iteration"] for x in rows] == list(range(1, done + 2))
     assert rows[-1]["env_steps"] == (done + 1) * 2400
