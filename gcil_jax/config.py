@@ -35,13 +35,16 @@ SCHEDULES: dict[str, dict] = {
                   critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0,
                   # the authors' initialisers and goal normaliser (README, "Session 6": 3 seeds,
                   # 0.56 coverage at 150k env steps against 0.33 with flax's lecun init)
-                  net_init="glorot", disc_init="orthogonal", goal_norm="auto"),
+                  net_init="glorot", disc_init="orthogonal", goal_norm="auto",
+                  # the authors' logged reward, w_task = 0 (README, "Session 7": 3 seeds, 0.59 / 0.67
+                  # at 75k / 150k env steps against 0.30 / 0.56 with Algorithm 1's mix)
+                  reward_mix="original"),
     # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
     # benchmarks and of experiments/ (2 x 64 networks, constant learning rates).
     "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                  chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
                  delta=0.3, lr_decay="none", disc_relabel_p=None, net_init="lecun", disc_init="lecun",
-                 goal_norm="achieved"),
+                 goal_norm="achieved", reward_mix="paper"),
     # The training default: `fast`'s data and update rate with 2 x 128 networks, the
     # actor/critic learning rates decayed linearly to 0 over the run and D trained on agent
     # samples without hindsight (README, "Schedules": all five Four Rooms goalGAIL seeds
@@ -50,7 +53,7 @@ SCHEDULES: dict[str, dict] = {
     "tuned": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
                   chunks_per_iter=5, hidden=(128, 128), disc_hidden=(128, 128), actor_lr=1e-3,
                   critic_lr=1e-3, delta=0.3, lr_decay="linear", disc_relabel_p=0.0, net_init="lecun",
-                  disc_init="lecun", goal_norm="achieved"),
+                  disc_init="lecun", goal_norm="achieved", reward_mix="paper"),
 }
 
 # Fields added after runs were first saved, with the value those older runs used.

@@ -139,7 +139,8 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
                                                     "--goal-norm", "desired"]))
     assert (init.net_init, init.disc_init, init.goal_norm) == ("glorot", "orthogonal", "desired")
     paper = _train_config(build_parser().parse_args(["train", "--schedule", "paper"]))
-    assert (paper.net_init, paper.disc_init, paper.goal_norm, paper.schedule) == ("glorot", "orthogonal", "auto", "paper")
+    assert (paper.net_init, paper.disc_init, paper.goal_norm, paper.reward_mix, paper.schedule) == (
+        "glorot", "orthogonal", "auto", "original", "paper")
     assert (cfg.net_init, cfg.disc_init, cfg.goal_norm) == ("lecun", "lecun", "achieved")  # the default keeps flax's
     assert paper.goal_norm_desired and not dataclasses.replace(paper, algo="her").goal_norm_desired
     # a flag that leaves the preset marks the run custom
