@@ -94,7 +94,8 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
                         "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
-                        "Glorot actor/critic and orthogonal D init, goal stats from desired goals for gail/goalgail); "
+                        "Glorot actor/critic and orthogonal D init, goal stats from desired goals for gail/goalgail, "
+                        "reward-mix original); "
                         "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
                         "Adam 1e-3, delta 0.3, constant learning rates (the benchmarks' and figures' preset); "
                         "tuned: fast with 2x128 networks, the actor/critic learning rates decayed linearly to 0 "
@@ -270,7 +271,7 @@ def cmd_train(a) -> int:
         out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
     print(f"run directory: {out}")
     res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress)
-    if res.rows:
+    if res.rows and not a.no_progress:  # with --no-progress the driver printed a line per evaluation
         last = res.rows[-1]
         print(f"iteration {last['iteration']}: {last['env_steps']:,} env steps, {last['updates']:,} updates, "
               f"coverage {last['coverage']:.3f}")

@@ -174,7 +174,7 @@ class Config:
     @property
     def goal_norm_desired(self) -> bool:
         """Whether the goal normaliser is fed desired goals only (``goal_norm`` resolved)."""
-        return self.goal_norm == "desired" or (self.goal_norm == "auto" and self.algo in ("gail", "goalgail"))
+        return self.goal_norm == "desired" or (self.goal_norm == "auto" and self.uses_disc)
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
