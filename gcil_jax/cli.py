@@ -9,10 +9,8 @@ import sys
 import time
 
 from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INITS, PHYSICS, REWARD_MIXES, SCHEDULES,
-                             TRAIN_SUCCESS, Config,
-                             with_schedule)
+                             TRAIN_SUCCESS, Config, schedule_preset, with_schedule)
 
-_SCHEDULE_FIELDS = tuple(SCHEDULES["paper"])
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
 
 
@@ -93,7 +91,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps are taken from DIR/config.json)")
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
-                        "updates per cycle, 250 cycles = 75k steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
+                        "updates per cycle (40 + 20 on Fetch), 250 cycles = 75k Four Rooms steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
                         "Glorot actor/critic and orthogonal D init, goal stats from desired goals for gail/goalgail, "
                         "reward-mix original); "
                         "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
@@ -229,7 +227,7 @@ def _point(s: str) -> tuple[float, float]:
 
 
 def _train_config(a: argparse.Namespace) -> Config:
-    base = Config()
+    base = Config() if a.env is None else Config(env=a.env)
     if a.schedule is not None:
         base = with_schedule(base, a.schedule)
     over = {}
@@ -246,7 +244,7 @@ def _train_config(a: argparse.Namespace) -> Config:
     if a.disc_updates_per_cycle is not None and a.disc_updates_per_cycle < 0:
         raise ValueError("--disc-updates-per-cycle must be >= 0")
     cfg = dataclasses.replace(base, **over)
-    if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != SCHEDULES[cfg.schedule][k] for k in _SCHEDULE_FIELDS):
+    if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != v for k, v in schedule_preset(cfg.schedule, cfg.env).items()):
         cfg = dataclasses.replace(cfg, schedule="custom")
     return cfg.validate()
 

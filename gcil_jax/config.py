@@ -56,6 +56,21 @@ SCHEDULES: dict[str, dict] = {
                   disc_init="lecun", goal_norm="achieved", reward_mix="paper"),
 }
 
+# Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
+# 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
+SCHEDULE_ENV: dict[str, dict[str, dict]] = {
+    "paper": {"fetch_pick_and_place": dict(updates_per_cycle=40, disc_updates_per_cycle=20),
+              "fetch_stack_two": dict(updates_per_cycle=40, disc_updates_per_cycle=20)},
+}
+
+
+def schedule_preset(name: str, env: str) -> dict:
+    """The fields schedule ``name`` sets for task ``env``."""
+    if name not in SCHEDULES:
+        raise ValueError(f"unknown schedule {name!r}; choose from {', '.join(SCHEDULES)}")
+    return {**SCHEDULES[name], **SCHEDULE_ENV.get(name, {}).get(env, {})}
+
+
 # Fields added after runs were first saved, with the value those older runs used.
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
                           "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
@@ -241,7 +256,5 @@ def make_env(cfg: "Config"):
 
 
 def with_schedule(cfg: Config, name: str) -> Config:
-    """Return ``cfg`` with a named schedule preset applied."""
-    if name not in SCHEDULES:
-        raise ValueError(f"unknown schedule {name!r}; choose from {', '.join(SCHEDULES)}")
-    return dataclasses.replace(cfg, schedule=name, **SCHEDULES[name])
+    """Return ``cfg`` with a named schedule preset (for ``cfg.env``) applied."""
+    return dataclasses.replace(cfg, schedule=name, **schedule_preset(name, cfg.env))

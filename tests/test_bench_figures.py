@@ -143,6 +143,11 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
         "glorot", "orthogonal", "auto", "original", "paper")
     assert (cfg.net_init, cfg.disc_init, cfg.goal_norm) == ("lecun", "lecun", "achieved")  # the default keeps flax's
     assert paper.goal_norm_desired and not dataclasses.replace(paper, algo="her").goal_norm_desired
+    # the paper preset follows the authors' per-task update counts (Fetch: 40 + 20 per cycle) and stays "paper"
+    fetch = _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place"]))
+    assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.schedule) == (40, 20, "paper")
+    assert (paper.updates_per_cycle, paper.disc_updates_per_cycle) == (200, 100)
+    assert figures.base_config("fetch_stack_two", False, None, None, "paper").updates_per_cycle == 40
     # a flag that leaves the preset marks the run custom
     assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
