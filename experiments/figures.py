@@ -315,14 +315,19 @@ def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
              "over vmapped seeds; dashed lines are the authors' logged runs where they exist. A claim",
              f"\"holds\" only when the difference exceeds {MARGIN} coverage; \"final\" is the mean of the last two",
              "evaluations over all seeds, \"mean\" the mean over the whole run. The figures use the `fast`",
-             "preset (2x64 networks, constant learning rates), not the training default `tuned`. Throughput (`gcil-jax bench`) and the",
+             "preset (2x64 networks, constant learning rates), not the training default `tuned`, unless the",
+             "version names another (`paper`: the authors' schedule, sizes and initialisers). Throughput (`gcil-jax bench`) and the",
              "Stable-Baselines3 comparison are in [benchmarks/README.md](../benchmarks/README.md).", "",
              "Budgets: `--quick` is 3 seeds x 480k env steps on Four Rooms and 2 seeds x 40k (Fetch Stack",
              "Two 60k) on the MuJoCo tasks, far below the paper's 650k-1.2M there: the quick MuJoCo claims",
              "say what this short run shows (mostly: nothing learned yet but BC), not what the paper's",
              "budget would. The full versions (5 seeds; 1.8M / 650k / 1.2M env steps) are marked `full`.", ""]
     lines += ["| env | figure | version | claim |", "|---|---|---|---|"]
-    ver = lambda s: "quick" if s["_dir"].rstrip("/").endswith("_quick") else "full"  # noqa: E731
+    def ver(s: dict) -> str:  # from the folder name: NAME[_SCHEDULE][_quick]
+        tag = os.path.basename(s["_dir"].rstrip("/"))[len(s["figure"]):]
+        quick = tag.endswith("_quick")
+        sched = tag[:-len("_quick")] if quick else tag
+        return ("quick" if quick else "full") + (f", `{sched.strip('_')}` preset" if sched else "")
     lines += [f"| {s['env']} | {s['figure']} | {ver(s)} | {s['claim']} |" for s in sums]
     lines.append("")
     for s in sums:

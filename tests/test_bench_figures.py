@@ -89,16 +89,19 @@ def test_variants_cover_each_figure_and_use_the_papers_noisy_expert():
 
 
 def test_report_gathers_summaries(tmp_path):
-    d = tmp_path / "figures" / "four_rooms" / "fig3_quick"
-    d.mkdir(parents=True)
-    (d / "summary.json").write_text(json.dumps({
-        "figure": "fig3", "env": "four_rooms", "command": "python -m experiments.figures fig3 --quick",
-        "machine": "m", "wall_s": 12.0, "claim": "goalGAIL beats HER and GAIL: holds (x)", "pngs": ["curves.png"],
-        "final": {}, "table": "| variant |"}))
+    for folder, claim in (("fig3_quick", "holds (x)"), ("fig3_paper", "holds (y)")):
+        d = tmp_path / "figures" / "four_rooms" / folder
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps({
+            "figure": "fig3", "env": "four_rooms", "command": "python -m experiments.figures fig3 --quick",
+            "machine": "m", "wall_s": 12.0, "claim": f"goalGAIL beats HER and GAIL: {claim}", "pngs": ["curves.png"],
+            "final": {}, "table": "| variant |"}))
     out = figures.report(str(tmp_path / "figures"), str(tmp_path / "docs" / "RESULTS.md"))
     text = open(out).read()
     assert "fig3 — four_rooms" in text and "../figures/four_rooms/fig3_quick/curves.png" in text
-    assert "goalGAIL beats HER and GAIL: holds" in text
+    # the summary table names each run's version, the schedule preset included
+    assert "| four_rooms | fig3 | quick | goalGAIL beats HER and GAIL: holds (x) |" in text
+    assert "| four_rooms | fig3 | full, `paper` preset | goalGAIL beats HER and GAIL: holds (y) |" in text
 
 
 def test_figure_cli_rejects_bad_input(capsys):
