@@ -58,9 +58,9 @@ SCHEDULES: dict[str, dict] = {
 
 # Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
 # 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
+_FETCH_PAPER = dict(updates_per_cycle=40, disc_updates_per_cycle=20)
 SCHEDULE_ENV: dict[str, dict[str, dict]] = {
-    "paper": {"fetch_pick_and_place": dict(updates_per_cycle=40, disc_updates_per_cycle=20),
-              "fetch_stack_two": dict(updates_per_cycle=40, disc_updates_per_cycle=20)},
+    "paper": {"fetch_pick_and_place": _FETCH_PAPER, "fetch_stack_two": _FETCH_PAPER},
 }
 
 
