@@ -111,6 +111,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay}; none with --schedule fast or paper)")
     t.add_argument("--lr-final", type=_prob, default=None, help=f"final learning rate as a fraction of the initial (default {d.lr_final})")
     t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
+    t.add_argument("--gamma", type=_prob, default=None,
+                   help="discount (default: the task's, 1 - 1/T on Four Rooms, 0.99 Block Pusher, 0.98 Fetch; "
+                        "the authors' Fetch runs used 0.99)")
     t.add_argument("--net-init", choices=NET_INITS, default=None,
                    help=f"actor/critic weight init: lecun (flax's default), glorot (TF1's default, the authors' code), "
                         f"orthogonal (default {d.net_init})")

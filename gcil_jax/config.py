@@ -113,7 +113,7 @@ class Config:
     # transition (the authors' GAIL/goalGAIL, whose normaliser saw goals drawn without
     # hindsight); "auto", desired for gail/goalgail and achieved for the others.
     goal_norm: str = "achieved"
-    gamma: float | None = None  # None: 1 - 1/horizon
+    gamma: float | None = None  # None: the task's (Four Rooms 1 - 1/T, Block Pusher 0.99, Fetch 0.98)
     # replay and hindsight
     buffer_episodes: int = 0  # 0: 1e6 transitions' worth of episodes
     relabel_p: float = 0.8
@@ -223,6 +223,8 @@ class Config:
         for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
+        if self.gamma is not None and not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"gamma must be in (0, 1), got {self.gamma}")
         if self.disc_relabel_p is not None and not 0.0 <= self.disc_relabel_p <= 1.0:
             raise ValueError(f"disc-relabel-p must be in [0, 1], got {self.disc_relabel_p}")
         if self.physics not in PHYSICS:

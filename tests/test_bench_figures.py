@@ -151,6 +151,11 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.schedule) == (40, 20, "paper")
     assert (paper.updates_per_cycle, paper.disc_updates_per_cycle) == (200, 100)
     assert figures.base_config("fetch_stack_two", False, None, None, "paper").updates_per_cycle == 40
+    # --gamma overrides the task's discount; 1 (no discount: unbounded returns) is refused
+    assert _train_config(build_parser().parse_args(["train", "--gamma", "0.99"])).gamma == 0.99
+    assert cfg.gamma is None
+    with pytest.raises(ValueError, match="gamma must be in"):
+        _train_config(build_parser().parse_args(["train", "--gamma", "1"]))
     # a flag that leaves the preset marks the run custom
     assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
