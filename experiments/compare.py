@@ -25,12 +25,19 @@ REF_DIR = os.path.join(os.path.dirname(__file__), "reference")
 REF_MODES = {"goalgail": "gail_her", "gail": "gail", "her": "her"}
 
 
+# The authors' logged runs per task: folder under experiments/reference, env steps per outer
+# iteration, and whether the logged success is a best-so-far (their Pick & Place script logged
+# the best evaluation so far, one iteration late; README there).
+REF_TASKS = {"four_rooms": ("fourroom", 75_000, False), "fetch_pick_and_place": ("fetchpnp", 25_000, True)}
+
+
 def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Authors' curves: mode -> (env steps, mean, std) over their seeds."""
-    if env != "four_rooms":
+    if env not in REF_TASKS:
         return {}
+    folder, per_iter, _ = REF_TASKS[env]
     runs: dict[str, list[list[float]]] = {}
-    for d in sorted(glob.glob(os.path.join(REF_DIR, "fourroom", "*"))):
+    for d in sorted(glob.glob(os.path.join(REF_DIR, folder, "*"))):
         with open(os.path.join(d, "variant.json")) as f:
             mode = json.load(f)["mode"]
         with open(os.path.join(d, "progress.csv")) as f:
@@ -39,8 +46,15 @@ def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.
     for mode, rs in runs.items():
         n = min(len(r) for r in rs)
         a = np.array([r[:n] for r in rs])
-        out[mode] = (np.arange(n) * 75_000, a.mean(0), a.std(0))
+        out[mode] = (np.arange(n) * per_iter, a.mean(0), a.std(0))
     return out
+
+
+def _read_rows(path: str) -> list[dict]:
+    try:
+        return [json.loads(x) for x in open(path) if x.strip()]
+    except (OSError, ValueError):
+        return []
 
 
 def _parse_value(field: dataclasses.Field, v: str):
@@ -110,12 +124,17 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
         if algo in REF_MODES and REF_MODES[algo] in refs:
             rx, rm, rs = refs[REF_MODES[algo]]
             keep = rx <= x.max() * 1.05
-            ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--", label=f"{label}: authors' logs (3 seeds)")
+            best = REF_TASKS[env][2]
+            ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--",
+                    label=f"{label}: authors' logs (3 seeds{', best so far' if best else ''})")
+            if best:  # the same statistic of ours, for a like-for-like reading
+                ax.plot(x, np.maximum.accumulate(cov, 0).mean(1), color=c, lw=1, ls=":",
+                        label=f"{label}: ours, best so far")
     ax.set_xlabel("env steps")
     ax.set_ylabel("coverage")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "curves.png"), dpi=110)
@@ -124,14 +143,35 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("variants", nargs="+", help="LABEL:key=value,... (Config fields; tuples as 64/64)")
+    p.add_argument("variants", nargs="*", help="LABEL:key=value,... (Config fields; tuples as 64/64)")
     p.add_argument("--out", required=True)
+    p.add_argument("--from-run", action="append", default=[], metavar="LABEL=DIR",
+                   help="plot an existing run directory instead of training (repeatable; the task is read from "
+                        "its config.json)")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--total-steps", type=int, default=600_000)
     p.add_argument("--schedule", choices=("fast", "paper"), default="fast")
     p.add_argument("--title", default="")
     p.add_argument("--no-reference", action="store_true")
     a = p.parse_args(argv)
+    if bool(a.variants) == bool(a.from_run):
+        p.error("give either variants to train or --from-run LABEL=DIR, not both")
+    if a.from_run:
+        results, envs = {}, set()
+        for spec in a.from_run:
+            label, sep, d = spec.partition("=")
+            rows = _read_rows(os.path.join(d, "metrics.jsonl"))
+            if not sep or not label or not rows:
+                p.error(f"--from-run {spec!r}: expected LABEL=DIR with DIR holding a run's metrics.jsonl")
+            envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
+            results[label] = rows
+        if len(envs) != 1:
+            p.error(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
+        env = envs.pop()
+        os.makedirs(a.out, exist_ok=True)
+        write(results, a.out, a.title or env, env=env, reference=not a.no_reference)
+        print(f"wrote {a.out}/curves.csv and curves.png")
+        return
     from gcil_jax.config import with_schedule
 
     base = dataclasses.replace(with_schedule(Config(), a.schedule), seeds=a.seeds, total_steps=a.total_steps)

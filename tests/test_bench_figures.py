@@ -193,3 +193,27 @@ def test_a_figure_never_overwrites_a_run_with_another_config(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "another configuration" in err and "Traceback" not in err
     assert json.loads((d / "config.json").read_text())["hidden"] == [32, 32]  # left as it was
+
+
+def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
+    from experiments import compare
+
+    refs = compare.reference_curves("fetch_pick_and_place")
+    assert set(refs) == {"gail_her", "gail", "her"}
+    x, m, s = refs["gail_her"]
+    assert x[1] == 25_000 and np.all(np.diff(m) >= 0)  # Pick & Place logs a best-so-far
+    assert compare.reference_curves("four_rooms")["gail_her"][0][1] == 75_000
+    assert compare.reference_curves("block_pusher") == {}
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(json.dumps({"env": "fetch_pick_and_place"}))
+    rows = [dict(iteration=i, env_steps=25_000 * i, updates=10_000 * i, wall_time=10.0 * i,
+                 coverage=c, coverage_seed0=c) for i, c in enumerate([0.1, 0.3, 0.2], 1)]
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = tmp_path / "out"
+    compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}"])
+    lines = (out / "curves.csv").read_text().splitlines()
+    assert len(lines) == 4 and lines[2].startswith("goalgail,2,50000,") and (out / "curves.png").exists()
+    with pytest.raises(SystemExit):
+        compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
+    assert "expected LABEL=DIR" in capsys.readouterr().err
