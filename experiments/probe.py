@@ -5,7 +5,9 @@ goals and prints what it does with the object.  Block Pusher: how often and how 
 moved, in which direction, how close the agent got to its own (a, b) goal.  Pick & Place: how
 close the gripper came to the cube, how often the cube moved or was lifted, how close it came to
 its goal.  Both: the discriminator's mean logit on the expert's transitions against the
-policy's (gail / goalgail runs).  Used for issue 4's diagnosis (README, "MuJoCo tasks").
+policy's, split by the policy's successful and failed episodes (gail / goalgail runs);
+``--policy-from OTHER_RUN`` rolls out another run's policy (e.g. a HER run that solves the
+task) to see whether this run's discriminator scores success above failure.  Used for issue 4's diagnosis (README, "MuJoCo tasks").
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import sys
 import numpy as np
 
 
-def probe(run_dir: str, seed_index: int = 0) -> dict:
+def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> dict:
     import jax
     import jax.numpy as jnp
 
@@ -26,8 +28,15 @@ def probe(run_dir: str, seed_index: int = 0) -> dict:
     if cfg.env not in ("block_pusher", "fetch_pick_and_place"):
         raise ValueError(f"run {run_dir!r} is {cfg.env}; the probe reads block_pusher and fetch_pick_and_place runs")
     one = jax.tree.map(lambda x: x[seed_index], learner)
+    actor_fns, actor = fns, one
+    if policy_from is not None:  # roll out another run's policy, scored by this run's discriminator
+        cfg2, _, actor_fns, learner2, _ = restore_run(policy_from)
+        if cfg2.env != cfg.env:
+            raise ValueError(f"--policy-from run {policy_from!r} is {cfg2.env}, not {cfg.env}")
+        actor = jax.tree.map(lambda x: x[0], learner2)
     goals = env.eval_goals()
-    eps, succ = collect_episodes(env, lambda o, g, k: fns.policy(one, o, g), jax.random.PRNGKey(1), goals.shape[0], goals)
+    eps, succ = collect_episodes(env, lambda o, g, k: actor_fns.policy(actor, o, g), jax.random.PRNGKey(1),
+                                 goals.shape[0], goals)
     obs, g = np.asarray(eps.obs), np.asarray(goals)
     out = {"episodes": int(obs.shape[0]), "success": float(np.mean(np.asarray(succ)))}
     if cfg.env == "block_pusher":  # obs: agent xy, block xy, block velocity
@@ -45,17 +54,25 @@ def probe(run_dir: str, seed_index: int = 0) -> dict:
                     "cube_to_goal_start": float(to_goal[:, 0].mean()),
                     "cube_to_goal_closest": float(to_goal.min(1).mean())})
     if cfg.uses_disc:
-        def logits(o, a, goal):
+        def logits(o, a, goal, length):
+            """Mean D logit over each episode's transitions (padding past ``length`` left out)."""
             n, t1, d = o.shape
             gg = np.repeat(goal[:, None], t1 - 1, 1).reshape(-1, goal.shape[-1])
-            return float(np.mean(np.asarray(fns.disc_logit(
+            lg = np.asarray(fns.disc_logit(
                 one, jnp.asarray(o[:, :-1].reshape(-1, d)), jnp.asarray(a.reshape(-1, a.shape[-1])),
-                jnp.asarray(o[:, 1:].reshape(-1, d)), jnp.asarray(gg)))))
+                jnp.asarray(o[:, 1:].reshape(-1, d)), jnp.asarray(gg))).reshape(n, t1 - 1)
+            valid = np.arange(t1 - 1)[None] < np.asarray(length)[:, None]
+            return (lg * valid).sum(1) / np.maximum(valid.sum(1), 1)
 
         demos = load_demos(cfg, env)
-        do = np.asarray(demos.obs)
-        out["disc_logit_expert"] = logits(do, np.asarray(demos.actions), np.asarray(demos.goal))
-        out["disc_logit_policy"] = logits(obs, np.asarray(eps.actions), g)
+        out["disc_logit_expert"] = float(logits(np.asarray(demos.obs), np.asarray(demos.actions),
+                                                np.asarray(demos.goal), demos.length).mean())
+        per_ep = logits(obs, np.asarray(eps.actions), g, eps.length)
+        ok = np.asarray(succ).astype(bool)
+        out["disc_logit_policy"] = float(per_ep.mean())
+        # a useful shaping reward scores the policy's successful episodes above its failures
+        out["disc_logit_policy_success"] = float(per_ep[ok].mean()) if ok.any() else None
+        out["disc_logit_policy_failure"] = float(per_ep[~ok].mean()) if (~ok).any() else None
     return out
 
 
@@ -63,11 +80,13 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run_dir")
     p.add_argument("--seed-index", type=int, default=0)
+    p.add_argument("--policy-from", metavar="RUN_DIR", default=None,
+                   help="roll out this other run's policy (same task), scored by RUN_DIR's discriminator")
     a = p.parse_args(argv)
     from gcil_jax.driver import TrainingError
 
     try:
-        for k, v in probe(a.run_dir, a.seed_index).items():
+        for k, v in probe(a.run_dir, a.seed_index, a.policy_from).items():
             print(f"{k}: {v}")
     except (ValueError, FileNotFoundError, TrainingError) as e:
         print(f"probe: error: {e}", file=sys.stderr)
