@@ -136,6 +136,10 @@ def parser() -> argparse.ArgumentParser:
                    help="put expert-batch-size expert transitions (relabeled) into every critic and actor-Q batch, "
                         "as Algorithm 1 and the authors' code do for bc_her, gail and goalgail; needs expert actions "
                         f"(default {'on' if d.expert_replay else 'off'})")
+    t.add_argument("--full-episodes", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep all T steps of every agent episode and built-in demo instead of ending it at its first "
+                        "success (the authors' Fetch runs: gym's Fetch never ends an episode, so their demos go on "
+                        "holding the cube at the goal); a --demos file's lengths are used as given (default off)")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
     t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
     t.add_argument("--disc-input", choices=DISC_INPUTS, default=None,

@@ -74,7 +74,7 @@ def schedule_preset(name: str, env: str) -> dict:
 # Fields added after runs were first saved, with the value those older runs used.
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
                           "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
-                          "goal_norm": "achieved"}
+                          "goal_norm": "achieved", "full_episodes": False}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +123,13 @@ class Config:
     # the critic and actor-Q batch (Algorithm 1 fits Q on both; the authors' code did so for
     # bc_her, gail and goalgail).  Needs expert actions: Q(s, a, g).
     expert_replay: bool = False
+    # Keep every episode's T transitions in the agent's buffer and the built-in demos instead of
+    # ending it at its first success.  Transitions past a success are then sampled too (they
+    # still count as successes where the goal is met).  The authors' Fetch runs did this: gym's
+    # Fetch never ends an episode, so their demos go on holding the cube at the goal; their
+    # Four Rooms and Block Pusher envs ended episodes at the goal (the default, False).  A
+    # --demos file's lengths are used as given.
+    full_episodes: bool = False
     # demonstrations
     n_demos: int = 20
     demo_seed: int = 0  # built-in demos; independent of the training seeds

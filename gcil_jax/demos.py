@@ -56,6 +56,12 @@ def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Ar
     return Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length), any_succ
 
 
+def full_length(eps: Episodes) -> Episodes:
+    """``eps`` with every episode's whole horizon valid (``collect_episodes`` goes on stepping
+    after a success, so the rows past each first success are the real continuation)."""
+    return eps._replace(length=jnp.full_like(eps.length, eps.actions.shape[1]))
+
+
 # The paper's sub-optimal experts per task, (eps, sigma): REFERENCE.md.
 SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
               "fetch_stack_two": (0.1, 0.0)}

@@ -51,7 +51,8 @@ def load_demos(cfg: Config, env):
                          what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
                          + (" --expert-replay" if cfg.expert_replay_on else ""))
         return eps
-    return dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
+    demos = dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
+    return dm.full_length(demos) if cfg.full_episodes else demos
 
 
 def build(cfg: Config):

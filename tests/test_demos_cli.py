@@ -180,3 +180,21 @@ def test_generate_lengths_match_a_numpy_oracle(env, n):
     for i in range(n):
         d = np.linalg.norm(obs[i, 1:] - goal[i], axis=-1) < 1.0
         assert length[i] == (np.argmax(d) + 1 if d.any() else env.horizon)
+
+
+def test_full_episodes_keep_the_continuation_after_the_first_success(env, demos):
+    import dataclasses
+
+    from gcil_jax.cli import _train_config, parser
+    from gcil_jax.driver import load_demos
+
+    cfg = _train_config(parser().parse_args(["train", "--full-episodes", "--n-demos", "20"]))
+    assert cfg.full_episodes and not _train_config(parser().parse_args(["train"])).full_episodes
+    full = load_demos(cfg, env)
+    cut = load_demos(dataclasses.replace(cfg, full_episodes=False), env)
+    assert np.all(np.asarray(full.length) == env.horizon) and np.all(np.asarray(cut.length) < env.horizon)
+    # the same rollouts: the cut demos are a prefix of the full ones, which go on past the goal
+    np.testing.assert_allclose(np.asarray(full.obs), np.asarray(cut.obs))
+    np.testing.assert_allclose(np.asarray(cut.obs), np.asarray(demos.obs))
+    after = np.asarray(full.ag)[np.arange(20), np.asarray(cut.length) + 1]
+    assert np.asarray(env.is_success(after, full.goal)).mean() > 0.5  # the expert stays near its goal
