@@ -118,7 +118,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
         x = np.array([r["env_steps"] or r["updates"] for r in rows])
         cov = np.array([[v for k, v in r.items() if k.startswith("coverage_seed")] for r in rows])
         m, s = cov.mean(1), cov.std(1)
-        ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seeds)")
+        ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})")
         ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
         algo = label.split("_")[0] if label.split("_")[0] in REF_MODES else label
         if algo in REF_MODES and REF_MODES[algo] in refs:
