@@ -50,13 +50,6 @@ def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.
     return out
 
 
-def _read_rows(path: str) -> list[dict]:
-    try:
-        return [json.loads(x) for x in open(path) if x.strip()]
-    except (OSError, ValueError):
-        return []
-
-
 def _parse_value(field: dataclasses.Field, v: str):
     t = str(field.type)
     if "tuple" in t:
@@ -157,13 +150,21 @@ def main(argv=None):
     if bool(a.variants) == bool(a.from_run):
         p.error("give either variants to train or --from-run LABEL=DIR, not both")
     if a.from_run:
+        from gcil_jax.driver import _read_rows
+
         results, envs = {}, set()
         for spec in a.from_run:
             label, sep, d = spec.partition("=")
-            rows = _read_rows(os.path.join(d, "metrics.jsonl"))
+            try:
+                rows = _read_rows(os.path.join(d, "metrics.jsonl"))
+            except (OSError, ValueError):
+                rows = []
             if not sep or not label or not rows:
                 p.error(f"--from-run {spec!r}: expected LABEL=DIR with DIR holding a run's metrics.jsonl")
-            envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
+            try:
+                envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
+            except (OSError, ValueError, KeyError):
+                p.error(f"--from-run {spec!r}: {d}/config.json is missing or unreadable")
             results[label] = rows
         if len(envs) != 1:
             p.error(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
