@@ -4,6 +4,13 @@ seeds, against env steps, with the authors' logged curves where they exist.
     python -m experiments.compare --out results/fig3 --seeds 3 --total-steps 600000 \\
         goalgail:algo=goalgail her:algo=her gail:algo=gail
 
+    # Block Pusher, the authors' settings (--env picks the task and its schedule preset)
+    python -m experiments.compare --env block_pusher --schedule paper --seeds 3 \\
+        --total-steps 650000 --out results/block_pusher_paper3 \\
+        goalgail:algo=goalgail,expert_replay=true,train_success=exact,expert_relabel_p=0.8 \\
+        gail:algo=gail,expert_replay=true,train_success=exact,expert_relabel_p=0.8 \\
+        her:algo=her,train_success=exact
+
 Each positional argument is ``LABEL:key=value,key=value`` (Config fields).  Writes
 ``runs/LABEL/`` (full run directories), ``curves.csv`` and ``curves.png``.
 """
@@ -70,8 +77,13 @@ def parse_variant(spec: str) -> tuple[str, dict]:
     for item in filter(None, rest.split(",")):
         k, _, v = item.partition("=")
         if k not in fields:
-            raise SystemExit(f"unknown config field {k!r} in {spec!r}")
-        kw[k] = _parse_value(fields[k], v)
+            raise ValueError(f"unknown config field {k!r} in {spec!r}")
+        if k in ("env", "schedule", "seeds", "total_steps"):
+            raise ValueError(f"{k!r} in {spec!r}: give it once for all variants (--{k.replace('_', '-')})")
+        try:
+            kw[k] = _parse_value(fields[k], v)
+        except ValueError:
+            raise ValueError(f"{k}={v!r} in {spec!r} is not a valid {fields[k].type}") from None
     return label, kw
 
 
@@ -143,7 +155,9 @@ def main(argv=None):
                         "its config.json)")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--total-steps", type=int, default=600_000)
-    p.add_argument("--schedule", choices=("fast", "paper"), default="fast")
+    p.add_argument("--env", default="four_rooms", help="task every variant trains on (default four_rooms)")
+    p.add_argument("--schedule", choices=("fast", "paper", "tuned"), default="fast",
+                   help="schedule preset, for --env's task (default fast)")
     p.add_argument("--title", default="")
     p.add_argument("--no-reference", action="store_true")
     a = p.parse_args(argv)
@@ -175,11 +189,23 @@ def main(argv=None):
         return
     from gcil_jax.config import with_schedule
 
-    base = dataclasses.replace(with_schedule(Config(), a.schedule), seeds=a.seeds, total_steps=a.total_steps)
+    try:
+        base = dataclasses.replace(with_schedule(Config(env=a.env), a.schedule), seeds=a.seeds,
+                                   total_steps=a.total_steps).validate()
+    except ValueError as e:
+        p.error(str(e))
+    try:
+        variants = [parse_variant(v) for v in a.variants]
+    except ValueError as e:
+        p.error(str(e))
+    for label, kw in variants:  # every variant valid before the first one trains
+        try:
+            dataclasses.replace(base, **kw).validate()
+        except (TypeError, ValueError) as e:
+            p.error(f"variant {label!r}: {e}")
     os.makedirs(a.out, exist_ok=True)
-    variants = [parse_variant(v) for v in a.variants]
     results = run_variants(variants, a.out, base)
-    write(results, a.out, a.title or f"four_rooms, {a.schedule} schedule", reference=not a.no_reference)
+    write(results, a.out, a.title or f"{a.env}, {a.schedule} schedule", env=a.env, reference=not a.no_reference)
     print(f"wrote {a.out}/curves.csv and curves.png")
 
 

@@ -217,3 +217,26 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
     assert "expected LABEL=DIR" in capsys.readouterr().err
+
+
+def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path, capsys, monkeypatch):
+    from experiments import compare
+
+    seen = {}
+    monkeypatch.setattr(compare, "run_variants", lambda variants, out, base: seen.update(base=base) or {})
+    monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
+    compare.main(["--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--schedule", "paper",
+                  "--seeds", "2", "g:algo=goalgail"])
+    base = seen["base"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
+    assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
+    assert seen["env"] == "fetch_pick_and_place" and seen["title"].startswith("fetch_pick_and_place")
+    for argv, msg in ((["--env", "nowhere", "g:algo=her"], "unknown env"),
+                      (["g:algo=her,gamma=2"], "variant 'g'"),
+                      (["g:env=block_pusher"], "once for all variants"),
+                      (["g:gamma=abc"], "not a valid"), (["g:nofield=1"], "unknown config field")):
+        seen.clear()
+        with pytest.raises(SystemExit):
+            compare.main(["--out", str(tmp_path / "b")] + argv)
+        assert not seen  # nothing trained
+        captured = capsys.readouterr()
+        assert msg in captured.err + captured.out
