@@ -87,12 +87,23 @@ def parse_variant(spec: str) -> tuple[str, dict]:
     return label, kw
 
 
-def run_variants(variants: list[tuple[str, dict]], out: str, base: Config) -> dict[str, list[dict]]:
+def variant_configs(specs: list[str], base: Config) -> list[tuple[str, Config]]:
+    """Every ``LABEL:key=value,...`` as a validated config on top of ``base`` (ValueError otherwise)."""
+    out = []
+    for spec in specs:
+        label, kw = parse_variant(spec)
+        try:
+            out.append((label, dataclasses.replace(base, **kw).validate()))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"variant {label!r}: {e}") from None
+    return out
+
+
+def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list[dict]]:
     from gcil_jax.driver import run
 
     results = {}
-    for label, kw in variants:
-        cfg = dataclasses.replace(base, **kw).validate()
+    for label, cfg in variants:
         t0 = time.perf_counter()
         res = run(cfg, os.path.join(out, "runs", label), progress=False, plot=True, log=lambda s: None)
         print(f"{label}: {time.perf_counter() - t0:.0f} s, final coverage {res.rows[-1]['coverage']:.3f}", flush=True)
@@ -147,7 +158,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     p.add_argument("variants", nargs="*", help="LABEL:key=value,... (Config fields; tuples as 64/64)")
     p.add_argument("--out", required=True)
     p.add_argument("--from-run", action="append", default=[], metavar="LABEL=DIR",
@@ -189,22 +200,14 @@ def main(argv=None):
         return
     from gcil_jax.config import with_schedule
 
-    try:
+    try:  # every variant valid before the first one trains
         base = dataclasses.replace(with_schedule(Config(env=a.env), a.schedule), seeds=a.seeds,
                                    total_steps=a.total_steps).validate()
+        variants = variant_configs(a.variants, base)
     except ValueError as e:
         p.error(str(e))
-    try:
-        variants = [parse_variant(v) for v in a.variants]
-    except ValueError as e:
-        p.error(str(e))
-    for label, kw in variants:  # every variant valid before the first one trains
-        try:
-            dataclasses.replace(base, **kw).validate()
-        except (TypeError, ValueError) as e:
-            p.error(f"variant {label!r}: {e}")
     os.makedirs(a.out, exist_ok=True)
-    results = run_variants(variants, a.out, base)
+    results = run_variants(variants, a.out)
     write(results, a.out, a.title or f"{a.env}, {a.schedule} schedule", env=a.env, reference=not a.no_reference)
     print(f"wrote {a.out}/curves.csv and curves.png")
 

@@ -223,12 +223,13 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
     from experiments import compare
 
     seen = {}
-    monkeypatch.setattr(compare, "run_variants", lambda variants, out, base: seen.update(base=base) or {})
+    monkeypatch.setattr(compare, "run_variants", lambda variants, out: seen.update(variants=variants) or {})
     monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
     compare.main(["--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--schedule", "paper",
                   "--seeds", "2", "g:algo=goalgail"])
-    base = seen["base"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
+    (label, base), = seen["variants"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
     assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
+    assert (label, base.algo) == ("g", "goalgail")
     assert seen["env"] == "fetch_pick_and_place" and seen["title"].startswith("fetch_pick_and_place")
     for argv, msg in ((["--env", "nowhere", "g:algo=her"], "unknown env"),
                       (["g:algo=her,gamma=2"], "variant 'g'"),
