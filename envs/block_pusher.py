@@ -13,6 +13,22 @@ moves only while pushed.
 * Training success: 4-D distance below 0.3.  Coverage (evaluation): the block within 0.3
   of its goal position at any step, over 300 fixed uniform goals.
 * T = 100, discount 0.99.
+
+Two dynamics (``dynamics=``, CLI ``--pusher-dynamics``):
+
+* ``"light"`` (default; ``block_pusher.xml``): agent mass 1, servo kp 400 / kv 40, block mass 1
+  with damping 20.  In free space a full action moves the agent about 0.13 of its 0.2 target
+  per step; a full push moves the block about 0.10 per step.
+* ``"authors"`` (``block_pusher_authors.xml``): fitted to the authors' simulation
+  (``point_pos_block.xml`` of their code, loaded in MuJoCo 4 with ``coordinate="local"``
+  removed: 0.1 s RK4 steps repeated until the agent stops, up to 400 per control step; the
+  block, of mass 21.6 from its geom density, penetrating a floor with friction 1).  There the
+  agent reaches its target exactly in free space and the block creeps about 0.057 per full
+  push (0.03 per half push) and stops at once.  The fit (agent mass 0.3, servo critically
+  damped at 70 rad/s, block damping 400) reproduces eight scripted action sequences within
+  0.03 in agent and block positions, except where the authors' agent squeezes past a
+  block corner (0.06 to 0.11).  Simulating their model directly costs 400 RK4 steps per
+  control step (about 190 env steps/s for 64 envs on 2 threads), too slow to train on.
 """
 from __future__ import annotations
 
@@ -25,7 +41,9 @@ import numpy as np
 from envs.base import EnvState
 from envs.physics import Physics
 
-XML_PATH = os.path.join(os.path.dirname(__file__), "assets", "block_pusher.xml")
+XML_PATHS = {"light": os.path.join(os.path.dirname(__file__), "assets", "block_pusher.xml"),
+             "authors": os.path.join(os.path.dirname(__file__), "assets", "block_pusher_authors.xml")}
+DYNAMICS = tuple(XML_PATHS)
 HALF = 0.3  # block half-size
 RADIUS = 0.1  # agent radius
 REACH = HALF + RADIUS  # centre-to-centre distance at contact along an axis
@@ -45,7 +63,7 @@ class BlockPusher:
     """Pointmass Block Pusher on MuJoCo (``physics="mjx"`` or ``"mujoco"``)."""
 
     name = "block_pusher"
-    version = 1
+    VERSION_NOTE = " (block_pusher: version 1 = --pusher-dynamics light, 2 = authors)"
     obs_dim = 6
     goal_dim = 4
     act_dim = 2
@@ -53,12 +71,20 @@ class BlockPusher:
     gamma = 0.99
     success_dist = SUCCESS_DIST
 
-    def __init__(self, physics: str | None = None, n_substeps: int = 10):
-        with open(XML_PATH) as f:
+    def __init__(self, physics: str | None = None, n_substeps: int = 10, dynamics: str = "light"):
+        if dynamics not in XML_PATHS:
+            raise ValueError(f"unknown block pusher dynamics {dynamics!r}; choose from {', '.join(DYNAMICS)}")
+        self.dynamics = dynamics
+        # demo files record the version: demos of one dynamics do not load into the other
+        self.version = 1 if dynamics == "light" else 2
+        self._push_gain = 0.6 if dynamics == "light" else 4.0  # expert: push step per unit of block error
+        # expert: how far the agent may sink into the block while pushing and still count as behind it
+        self._contact_slack = 0.03 if dynamics == "light" else 0.08
+        with open(XML_PATHS[dynamics]) as f:
             self.physics = Physics(f.read(), n_substeps=n_substeps, backend=physics)
 
     def __repr__(self) -> str:
-        return f"BlockPusher(physics={self.physics.backend!r})"
+        return f"BlockPusher(physics={self.physics.backend!r}, dynamics={self.dynamics!r})"
 
     # -- protocol ---------------------------------------------------------------------
     def sample_goal(self, key: jax.Array) -> jax.Array:
@@ -122,10 +148,11 @@ class BlockPusher:
         a_k, a_j, b_k, b_j = agent @ ek, agent @ ej, block @ ek, block @ ej
         behind_gap = s * (b_k - a_k)  # > REACH when the agent is behind the block
         aligned = jnp.abs(a_j - b_j) < 0.06
-        is_behind = behind_gap > REACH - 0.03
+        is_behind = behind_gap > REACH - self._contact_slack
         clear_j = jnp.abs(a_j - b_j) > REACH + 0.05
         side = jnp.where(a_j >= b_j, 1.0, -1.0)
-        push_len = jnp.clip(0.6 * jnp.abs(err @ ek), 0.03, STEP)  # slow down: the block coasts
+        # slow down near the goal: the light block coasts on; the authors' creeps a quarter of the push
+        push_len = jnp.clip(self._push_gain * jnp.abs(err @ ek), 0.03, STEP)
         t_push = ek * (a_k + s * push_len) + ej * b_j
         t_line = ek * (b_k - s * (REACH + 0.02)) + ej * b_j
         t_past = ek * (b_k - s * (REACH + 0.1)) + ej * a_j

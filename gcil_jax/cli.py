@@ -8,8 +8,8 @@ import os
 import sys
 import time
 
-from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INITS, PHYSICS, REWARD_MIXES, SCHEDULES,
-                             TRAIN_SUCCESS, Config, schedule_preset, with_schedule)
+from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INITS, PHYSICS, PUSHER_DYNAMICS,
+                             REWARD_MIXES, SCHEDULES, TRAIN_SUCCESS, Config, schedule_preset, with_schedule)
 
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
 
@@ -76,6 +76,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--walls", choices=("refuse", "slide"), default=None,
                    help="four_rooms: refuse = a move into a wall is not taken (REFERENCE.md); slide = the free axis "
                         f"of the move is kept, like the original's position servo against a wall (default {d.walls})")
+    t.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
+                   help="block_pusher: light = agent mass 1, block damping 20 (a full push moves the block ~0.10 "
+                        "per step); authors = fitted to the authors' simulation (agent reaches its target, the "
+                        f"block creeps ~0.05 per full push) (default {d.pusher_dynamics})")
     t.add_argument("--algo", choices=ALGOS, default=None,
                    help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
                         "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
@@ -178,6 +182,8 @@ def parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
+    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default="light",
+                   help="block_pusher: light or authors (as for train; default light)")
     m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
@@ -294,7 +300,7 @@ def cmd_demos(a) -> int:
     import envs
     from gcil_jax import demos as dm
 
-    env = envs.make(a.env)
+    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics} if a.env == "block_pusher" else {}))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig

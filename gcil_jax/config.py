@@ -22,6 +22,7 @@ BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need ex
 DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
 PHYSICS = ("auto", "mjx", "mujoco")
+PUSHER_DYNAMICS = ("light", "authors")  # envs.block_pusher.DYNAMICS (checked by a test)
 LR_DECAYS = ("none", "linear", "cosine")
 TRAIN_SUCCESS = ("threshold", "exact")
 NET_INITS = ("lecun", "glorot", "orthogonal")
@@ -74,7 +75,8 @@ def schedule_preset(name: str, env: str) -> dict:
 # Fields added after runs were first saved, with the value those older runs used.
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
                           "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
-                          "goal_norm": "achieved", "full_episodes": False}
+                          "goal_norm": "achieved", "full_episodes": False,
+                          "pusher_dynamics": "light"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +84,9 @@ class Config:
     # what to run
     env: str = "four_rooms"
     walls: str = "slide"  # four_rooms: "slide" along walls (default) or "refuse" (REFERENCE.md)
+    # block_pusher: "light" (default) or "authors", fitted to the authors' slower-pushing simulation
+    # (envs/block_pusher.py)
+    pusher_dynamics: str = "light"
     physics: str = "auto"  # MuJoCo tasks: "mjx", "mujoco" (C, via callback) or "auto" (mujoco on CPU)
     algo: str = "goalgail"
     seed: int = 0
@@ -234,6 +239,8 @@ class Config:
             raise ValueError(f"gamma must be in (0, 1), got {self.gamma}")
         if self.disc_relabel_p is not None and not 0.0 <= self.disc_relabel_p <= 1.0:
             raise ValueError(f"disc-relabel-p must be in [0, 1], got {self.disc_relabel_p}")
+        if self.pusher_dynamics not in PUSHER_DYNAMICS:
+            raise ValueError(f"unknown pusher-dynamics {self.pusher_dynamics!r}; choose from {', '.join(PUSHER_DYNAMICS)}")
         if self.physics not in PHYSICS:
             raise ValueError(f"unknown physics {self.physics!r}; choose from {', '.join(PHYSICS)}")
         if self.lr_decay not in LR_DECAYS:
@@ -261,7 +268,10 @@ def make_env(cfg: "Config"):
 
     if cfg.env == "four_rooms":
         return make(cfg.env, walls=cfg.walls)
-    return make(cfg.env, physics=None if cfg.physics == "auto" else cfg.physics)
+    physics = None if cfg.physics == "auto" else cfg.physics
+    if cfg.env == "block_pusher":
+        return make(cfg.env, physics=physics, dynamics=cfg.pusher_dynamics)
+    return make(cfg.env, physics=physics)
 
 
 def with_schedule(cfg: Config, name: str) -> Config:

@@ -118,7 +118,7 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
         raise DemoFileError(f"demo file {path!r} is for env {name!r}, not {env.name!r}")
     if "version" in data and int(data["version"]) != env.version:
         raise DemoFileError(f"demo file {path!r} is for {env.name} version {int(data['version'])}, "
-                            f"this is version {env.version}")
+                            f"this is version {env.version}{getattr(env, 'VERSION_NOTE', '')}")
     T = env.horizon
     states, goals, lengths = data["states"], data["goals"], data["lengths"]
     if states.ndim != 3 or states.shape[1:] != (T + 1, env.obs_dim):

@@ -7,13 +7,25 @@ import numpy as np
 import pytest
 
 import envs
-from envs.block_pusher import REACH, START, feasible
+from envs.block_pusher import DYNAMICS, REACH, START, feasible
+from gcil_jax import demos as dm
+from gcil_jax.config import PUSHER_DYNAMICS
 from gcil_jax.demos import collect_episodes, noisy_expert
 
 
 @pytest.fixture(scope="module")
 def bp():
     return envs.make("block_pusher", physics="mujoco")
+
+
+@pytest.fixture(scope="module")
+def bp_authors():
+    return envs.make("block_pusher", physics="mujoco", dynamics="authors")
+
+
+@pytest.fixture(params=DYNAMICS)
+def bp_any(request, bp, bp_authors):
+    return {"light": bp, "authors": bp_authors}[request.param]
 
 
 def _roll(env, actions, goals):
@@ -42,18 +54,48 @@ def test_callback_batches_nested_vmap_like_a_flat_loop(bp):
             np.testing.assert_allclose(np.asarray(v2[i, j]), vi, rtol=1e-6, atol=1e-7)
 
 
-def test_block_moves_only_when_pushed(bp):
+def test_block_moves_only_when_pushed(bp_any):
     goals = jnp.zeros((2, 4))
     away = jnp.broadcast_to(jnp.array([[-1.0, 0.3], [0.0, 1.0]]), (40, 2, 2))  # never touches the block
-    q = _roll(bp, away, goals)
+    q = _roll(bp_any, away, goals)
     np.testing.assert_array_equal(q[:, :, 2:], np.broadcast_to(START[2:], q[:, :, 2:].shape))
     assert np.abs(q[-1, :, :2]).max() > 3.0  # the agent did move
     push = jnp.broadcast_to(jnp.array([[1.0, 0.0]]), (20, 1, 2))  # straight into the block
-    q = _roll(bp, push, jnp.zeros((1, 4)))
-    assert q[-1, 0, 2] > START[2] + 1.0
+    q = _roll(bp_any, push, jnp.zeros((1, 4)))
+    assert q[-1, 0, 2] > START[2] + 0.5
     assert abs(q[-1, 0, 3]) < 0.05
-    # and the agent never passes through the block
-    assert (q[:, 0, 2] - q[:, 0, 0] > REACH - 0.05).all()
+    # and the agent never passes through the block (the authors' agent sinks in up to ~0.05)
+    assert (q[:, 0, 2] - q[:, 0, 0] > REACH - 0.08).all()
+
+
+@pytest.mark.parametrize("dynamics,free,push", [("light", (0.10, 0.16), (0.08, 0.12)),
+                                                ("authors", (0.19, 0.21), (0.035, 0.07))])
+def test_step_lengths_of_each_dynamics(bp, bp_authors, dynamics, free, push):
+    # free space: light lags its 0.2 target (~0.13 per step); authors arrives, as the authors'
+    # servo loop did.  Sustained full push: the authors' block creeps ~0.057 per step (their
+    # model measured in MuJoCo 4), the light one ~0.10.
+    env = {"light": bp, "authors": bp_authors}[dynamics]
+    q = _roll(env, jnp.broadcast_to(jnp.array([[1.0, 0.0]]), (14, 1, 2)), jnp.zeros((1, 4)))[:, 0]
+    contact = int(np.argmax(q[:, 2] > START[2] + 1e-3))  # first step the block has moved
+    assert contact >= 3
+    free_step = np.diff(q[:contact - 1, 0]).mean()  # steps before the agent reaches the block
+    push_step = (q[-1, 2] - q[contact + 1, 2]) / (len(q) - 1 - (contact + 1))
+    assert free[0] < free_step < free[1], free_step
+    assert push[0] < push_step < push[1], push_step
+
+
+def test_dynamics_names_match_the_config():
+    assert tuple(PUSHER_DYNAMICS) == tuple(DYNAMICS)
+    with pytest.raises(ValueError, match="dynamics"):
+        envs.make("block_pusher", physics="mujoco", dynamics="heavy")
+
+
+def test_demos_of_one_dynamics_refuse_the_other(tmp_path, bp, bp_authors):
+    eps = dm.generate(bp_authors, 2, seed=0)
+    dm.save(str(tmp_path / "a.npz"), bp_authors, eps)
+    dm.load(str(tmp_path / "a.npz"), bp_authors)  # loads into its own dynamics
+    with pytest.raises(dm.DemoFileError, match="pusher-dynamics"):
+        dm.load(str(tmp_path / "a.npz"), bp)
 
 
 def test_goals_are_feasible_and_success_tests(bp):
@@ -69,8 +111,8 @@ def test_goals_are_feasible_and_success_tests(bp):
     assert not bool(bp.coverage_success(ag, ag + jnp.array([0.3, 0.1, 0.0, 0.0])))
 
 
-def test_expert_success_rate(bp):
-    goals = bp.eval_goals()[:100]
-    _, succ = jax.jit(lambda k: collect_episodes(bp, noisy_expert(bp), k, 100, goals))(jax.random.PRNGKey(0))
+def test_expert_success_rate(bp_any):
+    goals = bp_any.eval_goals()[:100]
+    _, succ = jax.jit(lambda k: collect_episodes(bp_any, noisy_expert(bp_any), k, 100, goals))(jax.random.PRNGKey(0))
     rate = float(jnp.mean(succ.astype(jnp.float32)))
     assert rate >= 0.95, rate
