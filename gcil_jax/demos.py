@@ -23,11 +23,12 @@ class DemoFileError(ValueError):
 
 
 def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Array | None = None,
-                     success_fn=None):
+                     success_fn=None, also_fn=None):
     """Roll out ``policy(obs, goal, key) -> action`` (batched over ``n`` envs) for one
     horizon.  Returns :class:`Episodes` (lengths cut at the first success) and the per
     episode success flag.  ``success_fn(achieved, goal)`` (default ``env.is_success``)
-    decides success; evaluation passes the task's coverage test."""
+    decides success; evaluation passes the task's coverage test.  With ``also_fn`` (a second
+    test of the same signature) a third value is returned: whether it held at any step."""
     success_fn = success_fn or env.is_success
     k_reset, k_act = jax.random.split(key)
     keys = jax.random.split(k_reset, n)
@@ -36,24 +37,28 @@ def collect_episodes(env: GoalEnv, policy, key: jax.Array, n: int, goals: jax.Ar
     T = env.horizon
 
     def body(carry, k):
-        s, first = carry
+        s, first, also = carry
         a = policy(s.obs, s.goal, k)
         s2 = jax.vmap(env.step)(s, a)
-        hit = success_fn(env.achieved_goal(s2.obs), s2.goal)  # transition t reached the goal
+        ag2 = env.achieved_goal(s2.obs)
+        hit = success_fn(ag2, s2.goal)  # transition t reached the goal
         first = jnp.where((first == T) & hit, s.t, first)
-        return (s2, first), (s2.obs, a)
+        if also_fn is not None:
+            also = also | also_fn(ag2, s2.goal)
+        return (s2, first, also), (s2.obs, a)
 
     # The first success index is tracked inside the scan: a reduction over the stacked
     # trajectory next to its concatenation crashed XLA-CPU's compiler (jaxlib 0.9.2,
     # fusion emitters off, batch of 4).
-    init = (s0, jnp.full((n,), T, jnp.int32))
-    (_, first), (obs, act) = jax.lax.scan(body, init, jax.random.split(k_act, T))
+    init = (s0, jnp.full((n,), T, jnp.int32), jnp.zeros((n,), bool))
+    (_, first, also), (obs, act) = jax.lax.scan(body, init, jax.random.split(k_act, T))
     obs = jnp.concatenate([s0.obs[None], obs], 0).swapaxes(0, 1)  # (n, T+1, od)
     act = act.swapaxes(0, 1)
     ag = env.achieved_goal(obs)
     any_succ = first < T
     length = jnp.where(any_succ, first + 1, T).astype(jnp.int32)
-    return Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length), any_succ
+    eps = Episodes(obs=obs, ag=ag, actions=act, goal=s0.goal, length=length)
+    return (eps, any_succ) if also_fn is None else (eps, any_succ, also)
 
 
 def full_length(eps: Episodes) -> Episodes:

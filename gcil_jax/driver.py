@@ -78,9 +78,9 @@ def _write_rows(out: str, rows: list[dict]) -> None:
         for r in rows:
             f.write(json.dumps(r) + "\n")
     if rows:
-        keys = list(rows[0].keys())
+        keys = list(dict.fromkeys(k for r in rows for k in r))  # a resumed older run gains columns
         with open(os.path.join(out, "metrics.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys)
+            w = csv.DictWriter(f, fieldnames=keys, restval="")
             w.writeheader()
             w.writerows(rows)
 
@@ -176,12 +176,17 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 env_steps = int(np.asarray(learner.env_steps)[0])
                 updates = int(np.asarray(learner.updates)[0])
                 te = time.perf_counter()
-                cov = np.asarray(fns.evaluate(learner))
+                metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
+                cov = metrics["coverage"]
                 eval_s = time.perf_counter() - te
                 it, ch = it + 1, 0
                 row = {"iteration": it, "env_steps": env_steps, "updates": updates,
                        "coverage": float(cov.mean())}
                 row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(cov)})
+                if "goal_coverage" in metrics:  # block pusher: the whole 4-D goal within 0.3
+                    row["goal_coverage"] = float(metrics["goal_coverage"].mean())
+                    row.update({f"goal_coverage_seed{cfg.seed + i}": float(c)
+                                for i, c in enumerate(metrics["goal_coverage"])})
                 means = {k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]}
                 row.update(means)
                 row.update(wall_time=round(elapsed(), 3),
@@ -295,7 +300,9 @@ def restore_run(run_dir: str, **overrides):
 def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
     """Restore a run's latest checkpoint and evaluate coverage per seed."""
     cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
-    cov = np.asarray(fns.evaluate(learner))
-    return {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0]),
-            "coverage": float(cov.mean()),
-            "coverage_per_seed": {str(cfg.seed + i): float(c) for i, c in enumerate(cov)}}
+    metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
+    out = {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0])}
+    for name, vals in metrics.items():
+        out[name] = float(vals.mean())
+        out[f"{name}_per_seed"] = {str(cfg.seed + i): float(c) for i, c in enumerate(vals)}
+    return out

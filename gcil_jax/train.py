@@ -53,6 +53,7 @@ class TrainFns(NamedTuple):
     chunk: Callable[[Learner], tuple[Learner, dict]]
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
     evaluate_goals: Callable[[Learner], jax.Array]  # -> (S, n_eval) reached?
+    evaluate_metrics: Callable[[Learner], dict]  # -> {"coverage": (S,), ["goal_coverage": (S,)]}
     disc_logit: Callable  # (single-seed learner, obs, action, next_obs, goal) -> D logit
     policy: Callable  # (single-seed learner, obs, goal) -> action (deterministic)
     nets: Nets
@@ -279,14 +280,15 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     goals = env.eval_goals()
     coverage_test = getattr(env, "coverage_success", env.is_success)  # e.g. block pusher: block only
 
-    def evaluate_one(learner: Learner, key):
-        def policy(o, g, k):
-            a = act(learner, o, g)
-            if cfg.eval_noise > 0:
-                a = jnp.clip(a + cfg.eval_noise * jax.random.normal(k, a.shape), -1.0, 1.0)
-            return a
+    def eval_policy(learner, o, g, k):
+        a = act(learner, o, g)
+        if cfg.eval_noise > 0:
+            a = jnp.clip(a + cfg.eval_noise * jax.random.normal(k, a.shape), -1.0, 1.0)
+        return a
 
-        _, succ = collect_episodes(env, policy, key, goals.shape[0], goals, coverage_test)
+    def evaluate_one(learner: Learner, key):
+        _, succ = collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key, goals.shape[0],
+                                   goals, coverage_test)
         return succ
 
     def evaluate_goals(learner):
@@ -296,6 +298,25 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     def evaluate(learner):
         return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
 
+    # Tasks whose coverage reads part of the goal (block pusher: the block) also report
+    # "goal_coverage", the paper's wording: within the success threshold of the whole goal.
+    partial_coverage = hasattr(env, "coverage_success")
+
+    def evaluate_metrics(learner):
+        """Per-seed evaluation metrics: ``coverage`` and, where it differs, ``goal_coverage``."""
+        if not partial_coverage:
+            return {"coverage": evaluate(learner)}
+
+        def one(learner, key):
+            _, succ, full = collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key,
+                                             goals.shape[0], goals, coverage_test, env.is_success)
+            return succ, full
+
+        keys = jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
+        succ, full = jax.vmap(one)(learner, keys)
+        return {"coverage": jnp.mean(succ.astype(jnp.float32), -1),
+                "goal_coverage": jnp.mean(full.astype(jnp.float32), -1)}
+
     def disc_logit(learner, obs, action, next_obs, goal):
         return disc_apply(learner.disc, feats_of(learner.norm, obs, action, next_obs, goal))
 
@@ -303,6 +324,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         init=jax.jit(jax.vmap(init_one)),
         chunk=jax.jit(chunk, donate_argnums=0),
         evaluate=jax.jit(evaluate),
+        evaluate_metrics=jax.jit(evaluate_metrics),
         evaluate_goals=jax.jit(evaluate_goals),
         disc_logit=jax.jit(disc_logit),
         policy=jax.jit(act),

@@ -1,5 +1,5 @@
 """Block Pusher on MuJoCo: both backends agree, the block moves only when pushed, the
-scripted expert succeeds, and the task trains through the fused chunk (backend agreement:
+scripted expert succeeds on both dynamics, and the task trains from the CLI (backend agreement:
 test_mujoco_tasks.py)."""
 import jax
 import jax.numpy as jnp
@@ -116,3 +116,38 @@ def test_expert_success_rate(bp_any):
     _, succ = jax.jit(lambda k: collect_episodes(bp_any, noisy_expert(bp_any), k, 100, goals))(jax.random.PRNGKey(0))
     rate = float(jnp.mean(succ.astype(jnp.float32)))
     assert rate >= 0.95, rate
+
+
+def test_second_success_test_matches_a_numpy_reference(bp):
+    # collect_episodes(also_fn=...) tracks "held at any step" inside the scan; check it
+    # against the recorded trajectory, for the expert and for a random policy
+    goals = bp.eval_goals()[:24]
+    rand = lambda o, g, k: jax.random.uniform(k, (o.shape[0], 2), minval=-1, maxval=1)
+    for policy in (noisy_expert(bp), rand):
+        eps, cov, full = jax.jit(lambda k: collect_episodes(bp, policy, k, 24, goals, bp.coverage_success,
+                                                            bp.is_success))(jax.random.PRNGKey(3))
+        ag, g = np.asarray(eps.ag[:, 1:]), np.asarray(goals)[:, None]
+        ref_full = (np.linalg.norm(ag - g, axis=-1) < 0.3).any(1)
+        ref_cov = (np.linalg.norm(ag[..., :2] - g[..., :2], axis=-1) < 0.3).any(1)
+        np.testing.assert_array_equal(np.asarray(full), ref_full)
+        np.testing.assert_array_equal(np.asarray(cov), ref_cov)
+        assert not (np.asarray(full) & ~np.asarray(cov)).any()  # the whole goal implies the block's
+    assert ref_full.mean() < 0.5  # the random policy reaches few whole goals
+
+
+def test_trains_and_logs_both_coverages(tmp_path, capsys):
+    import json
+
+    from gcil_jax.cli import main
+
+    rc = main(["train", "--env", "block_pusher", "--pusher-dynamics", "authors", "--physics", "mujoco",
+               "--out", str(tmp_path / "run"), "--total-steps", "200", "--n-envs", "2", "--updates-per-cycle", "4",
+               "--cycles-per-chunk", "1", "--chunks-per-iter", "1", "--hidden", "16,16", "--batch-size", "16",
+               "--expert-batch-size", "8", "--n-demos", "4", "--disc-updates-per-cycle", "2",
+               "--buffer-episodes", "8", "--no-progress"])
+    assert rc == 0
+    row = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
+    assert 0.0 <= row["goal_coverage"] <= row["coverage"] <= 1.0
+    assert row["goal_coverage_seed0"] == row["goal_coverage"]
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["pusher_dynamics"] == "authors"
