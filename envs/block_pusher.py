@@ -14,9 +14,10 @@ moves only while pushed.
   of its goal position at any step, over 300 fixed uniform goals.
 * T = 100, discount 0.99.
 
-Two dynamics (``dynamics=``, CLI ``--pusher-dynamics``):
+Two dynamics (``dynamics=``, CLI ``--pusher-dynamics``); ``"authors"`` is the default,
+``"light"`` was until session 11 (its runs' config.json lack the field and load as light):
 
-* ``"light"`` (default; ``block_pusher.xml``): agent mass 1, servo kp 400 / kv 40, block mass 1
+* ``"light"`` (``block_pusher.xml``): agent mass 1, servo kp 400 / kv 40, block mass 1
   with damping 20.  In free space a full action moves the agent about 0.13 of its 0.2 target
   per step; a full push moves the block about 0.10 per step.
 * ``"authors"`` (``block_pusher_authors.xml``): fitted to the authors' simulation
@@ -41,8 +42,8 @@ import numpy as np
 from envs.base import EnvState
 from envs.physics import Physics
 
-XML_PATHS = {"light": os.path.join(os.path.dirname(__file__), "assets", "block_pusher.xml"),
-             "authors": os.path.join(os.path.dirname(__file__), "assets", "block_pusher_authors.xml")}
+XML_PATHS = {"authors": os.path.join(os.path.dirname(__file__), "assets", "block_pusher_authors.xml"),
+             "light": os.path.join(os.path.dirname(__file__), "assets", "block_pusher.xml")}
 DYNAMICS = tuple(XML_PATHS)
 HALF = 0.3  # block half-size
 RADIUS = 0.1  # agent radius
@@ -71,7 +72,7 @@ class BlockPusher:
     gamma = 0.99
     success_dist = SUCCESS_DIST
 
-    def __init__(self, physics: str | None = None, n_substeps: int = 10, dynamics: str = "light"):
+    def __init__(self, physics: str | None = None, n_substeps: int = 10, dynamics: str = "authors"):
         if dynamics not in XML_PATHS:
             raise ValueError(f"unknown block pusher dynamics {dynamics!r}; choose from {', '.join(DYNAMICS)}")
         self.dynamics = dynamics

@@ -77,9 +77,9 @@ def parser() -> argparse.ArgumentParser:
                    help="four_rooms: refuse = a move into a wall is not taken (REFERENCE.md); slide = the free axis "
                         f"of the move is kept, like the original's position servo against a wall (default {d.walls})")
     t.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
-                   help="block_pusher: light = agent mass 1, block damping 20 (a full push moves the block ~0.10 "
-                        "per step); authors = fitted to the authors' simulation (agent reaches its target, the "
-                        f"block creeps ~0.05 per full push) (default {d.pusher_dynamics})")
+                   help="block_pusher: authors = fitted to the authors' simulation (the agent reaches its target, "
+                        "the block creeps ~0.057 per full push); light = agent mass 1, block damping 20 (a full "
+                        f"push moves the block ~0.10 per step; runs before session 11) (default {d.pusher_dynamics})")
     t.add_argument("--algo", choices=ALGOS, default=None,
                    help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
                         "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
@@ -182,8 +182,8 @@ def parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
-    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default="light",
-                   help="block_pusher: light or authors (as for train; default light)")
+    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=Config().pusher_dynamics,
+                   help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
     m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")

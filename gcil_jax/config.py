@@ -22,7 +22,7 @@ BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need ex
 DISC_INPUTS = ("sg", "ssg", "sag")
 REWARD_MIXES = ("original", "paper")
 PHYSICS = ("auto", "mjx", "mujoco")
-PUSHER_DYNAMICS = ("light", "authors")  # envs.block_pusher.DYNAMICS (checked by a test)
+PUSHER_DYNAMICS = ("authors", "light")  # envs.block_pusher.DYNAMICS (checked by a test)
 LR_DECAYS = ("none", "linear", "cosine")
 TRAIN_SUCCESS = ("threshold", "exact")
 NET_INITS = ("lecun", "glorot", "orthogonal")
@@ -84,9 +84,10 @@ class Config:
     # what to run
     env: str = "four_rooms"
     walls: str = "slide"  # four_rooms: "slide" along walls (default) or "refuse" (REFERENCE.md)
-    # block_pusher: "light" (default) or "authors", fitted to the authors' slower-pushing simulation
+    # block_pusher: "authors" (default; fitted to the authors' simulation, the block creeps ~0.057
+    # per full push) or "light" (the default before session 11: the block moves ~0.10 per push)
     # (envs/block_pusher.py)
-    pusher_dynamics: str = "light"
+    pusher_dynamics: str = "authors"
     physics: str = "auto"  # MuJoCo tasks: "mjx", "mujoco" (C, via callback) or "auto" (mujoco on CPU)
     algo: str = "goalgail"
     seed: int = 0

@@ -9,23 +9,23 @@ import pytest
 import envs
 from envs.block_pusher import DYNAMICS, REACH, START, feasible
 from gcil_jax import demos as dm
-from gcil_jax.config import PUSHER_DYNAMICS
+from gcil_jax.config import PUSHER_DYNAMICS, Config
 from gcil_jax.demos import collect_episodes, noisy_expert
 
 
 @pytest.fixture(scope="module")
 def bp():
-    return envs.make("block_pusher", physics="mujoco")
+    return envs.make("block_pusher", physics="mujoco")  # default dynamics: authors
 
 
 @pytest.fixture(scope="module")
-def bp_authors():
-    return envs.make("block_pusher", physics="mujoco", dynamics="authors")
+def bp_light():
+    return envs.make("block_pusher", physics="mujoco", dynamics="light")
 
 
 @pytest.fixture(params=DYNAMICS)
-def bp_any(request, bp, bp_authors):
-    return {"light": bp, "authors": bp_authors}[request.param]
+def bp_any(request, bp, bp_light):
+    return {"authors": bp, "light": bp_light}[request.param]
 
 
 def _roll(env, actions, goals):
@@ -70,11 +70,11 @@ def test_block_moves_only_when_pushed(bp_any):
 
 @pytest.mark.parametrize("dynamics,free,push", [("light", (0.10, 0.16), (0.08, 0.12)),
                                                 ("authors", (0.19, 0.21), (0.035, 0.07))])
-def test_step_lengths_of_each_dynamics(bp, bp_authors, dynamics, free, push):
+def test_step_lengths_of_each_dynamics(bp, bp_light, dynamics, free, push):
     # free space: light lags its 0.2 target (~0.13 per step); authors arrives, as the authors'
     # servo loop did.  Sustained full push: the authors' block creeps ~0.057 per step (their
     # model measured in MuJoCo 4), the light one ~0.10.
-    env = {"light": bp, "authors": bp_authors}[dynamics]
+    env = {"light": bp_light, "authors": bp}[dynamics]
     q = _roll(env, jnp.broadcast_to(jnp.array([[1.0, 0.0]]), (14, 1, 2)), jnp.zeros((1, 4)))[:, 0]
     contact = int(np.argmax(q[:, 2] > START[2] + 1e-3))  # first step the block has moved
     assert contact >= 3
@@ -84,18 +84,21 @@ def test_step_lengths_of_each_dynamics(bp, bp_authors, dynamics, free, push):
     assert push[0] < push_step < push[1], push_step
 
 
-def test_dynamics_names_match_the_config():
+def test_dynamics_names_match_the_config(bp):
     assert tuple(PUSHER_DYNAMICS) == tuple(DYNAMICS)
+    assert bp.dynamics == Config().pusher_dynamics == "authors"  # env and CLI defaults agree
+    # a run saved before the option existed trained on the light model and resumes on it
+    assert Config.from_dict({"env": "block_pusher"}).pusher_dynamics == "light"
     with pytest.raises(ValueError, match="dynamics"):
         envs.make("block_pusher", physics="mujoco", dynamics="heavy")
 
 
-def test_demos_of_one_dynamics_refuse_the_other(tmp_path, bp, bp_authors):
-    eps = dm.generate(bp_authors, 2, seed=0)
-    dm.save(str(tmp_path / "a.npz"), bp_authors, eps)
-    dm.load(str(tmp_path / "a.npz"), bp_authors)  # loads into its own dynamics
+def test_demos_of_one_dynamics_refuse_the_other(tmp_path, bp, bp_light):
+    eps = dm.generate(bp, 2, seed=0)
+    dm.save(str(tmp_path / "a.npz"), bp, eps)
+    dm.load(str(tmp_path / "a.npz"), bp)  # loads into its own dynamics
     with pytest.raises(dm.DemoFileError, match="pusher-dynamics"):
-        dm.load(str(tmp_path / "a.npz"), bp)
+        dm.load(str(tmp_path / "a.npz"), bp_light)
 
 
 def test_goals_are_feasible_and_success_tests(bp):
@@ -140,7 +143,7 @@ def test_trains_and_logs_both_coverages(tmp_path, capsys):
 
     from gcil_jax.cli import main
 
-    rc = main(["train", "--env", "block_pusher", "--pusher-dynamics", "authors", "--physics", "mujoco",
+    rc = main(["train", "--env", "block_pusher", "--pusher-dynamics", "light", "--physics", "mujoco",
                "--out", str(tmp_path / "run"), "--total-steps", "200", "--n-envs", "2", "--updates-per-cycle", "4",
                "--cycles-per-chunk", "1", "--chunks-per-iter", "1", "--hidden", "16,16", "--batch-size", "16",
                "--expert-batch-size", "8", "--n-demos", "4", "--disc-updates-per-cycle", "2",
@@ -150,4 +153,4 @@ def test_trains_and_logs_both_coverages(tmp_path, capsys):
     assert 0.0 <= row["goal_coverage"] <= row["coverage"] <= 1.0
     assert row["goal_coverage_seed0"] == row["goal_coverage"]
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert cfg["pusher_dynamics"] == "authors"
+    assert cfg["pusher_dynamics"] == "light"
