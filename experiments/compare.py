@@ -4,7 +4,8 @@ seeds, against env steps, with the authors' logged curves where they exist.
     python -m experiments.compare --out results/fig3 --seeds 3 --total-steps 600000 \\
         goalgail:algo=goalgail her:algo=her gail:algo=gail
 
-    # Block Pusher, the authors' settings (--env picks the task and its schedule preset)
+    # Block Pusher, the authors' settings (--env picks the task and its schedule preset; the
+    # block's dynamics default to the authors', add pusher_dynamics=light for the older model)
     python -m experiments.compare --env block_pusher --schedule paper --seeds 3 \\
         --total-steps 650000 --out results/block_pusher_paper3 \\
         goalgail:algo=goalgail,expert_replay=true,train_success=exact,expert_relabel_p=0.8 \\
