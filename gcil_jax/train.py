@@ -286,34 +286,27 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             a = jnp.clip(a + cfg.eval_noise * jax.random.normal(k, a.shape), -1.0, 1.0)
         return a
 
-    def evaluate_one(learner: Learner, key):
-        _, succ = collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key, goals.shape[0],
-                                   goals, coverage_test)
-        return succ
+    def evaluate_one(learner: Learner, key, also_fn=None):
+        """Success flags over the evaluation goals: (coverage test,) or (coverage, ``also_fn``)."""
+        return collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key, goals.shape[0],
+                                goals, coverage_test, also_fn)[1:]
+
+    def eval_keys(learner):
+        return jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
 
     def evaluate_goals(learner):
-        keys = jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
-        return jax.vmap(evaluate_one)(learner, keys)
+        return jax.vmap(lambda l, k: evaluate_one(l, k)[0])(learner, eval_keys(learner))
 
     def evaluate(learner):
         return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
 
-    # Tasks whose coverage reads part of the goal (block pusher: the block) also report
-    # "goal_coverage", the paper's wording: within the success threshold of the whole goal.
-    partial_coverage = hasattr(env, "coverage_success")
-
     def evaluate_metrics(learner):
-        """Per-seed evaluation metrics: ``coverage`` and, where it differs, ``goal_coverage``."""
-        if not partial_coverage:
+        """Per-seed evaluation metrics: ``coverage`` and, for tasks whose coverage reads part
+        of the goal (block pusher: the block), ``goal_coverage``: the whole goal within the
+        success threshold at some step, the paper's wording."""
+        if not hasattr(env, "coverage_success"):
             return {"coverage": evaluate(learner)}
-
-        def one(learner, key):
-            _, succ, full = collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key,
-                                             goals.shape[0], goals, coverage_test, env.is_success)
-            return succ, full
-
-        keys = jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
-        succ, full = jax.vmap(one)(learner, keys)
+        succ, full = jax.vmap(lambda l, k: evaluate_one(l, k, env.is_success))(learner, eval_keys(learner))
         return {"coverage": jnp.mean(succ.astype(jnp.float32), -1),
                 "goal_coverage": jnp.mean(full.astype(jnp.float32), -1)}
 

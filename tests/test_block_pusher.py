@@ -154,3 +154,9 @@ def test_trains_and_logs_both_coverages(tmp_path, capsys):
     assert row["goal_coverage_seed0"] == row["goal_coverage"]
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["pusher_dynamics"] == "light"
+    # the restored checkpoint evaluates to the same numbers (same keys, same policy)
+    capsys.readouterr()
+    assert main(["eval", str(tmp_path / "run")]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert (ev["coverage"], ev["goal_coverage"]) == (row["coverage"], row["goal_coverage"])
+    assert ev["goal_coverage_per_seed"] == {"0": row["goal_coverage"]}
