@@ -42,9 +42,13 @@ import numpy as np
 from envs.base import EnvState
 from envs.physics import Physics
 
-XML_PATHS = {"authors": os.path.join(os.path.dirname(__file__), "assets", "block_pusher_authors.xml"),
-             "light": os.path.join(os.path.dirname(__file__), "assets", "block_pusher.xml")}
-DYNAMICS = tuple(XML_PATHS)
+# Per dynamics: model file, env version (recorded in demo files, so demos of one dynamics do
+# not load into the other), and the expert's push step per unit of block error (the light
+# block coasts on; the authors' creeps a quarter of the push) and contact slack (how far the
+# agent may sink into the block while pushing and still count as behind it).
+_DYNAMICS = {"authors": ("block_pusher_authors.xml", 2, 4.0, 0.08),
+             "light": ("block_pusher.xml", 1, 0.6, 0.03)}
+DYNAMICS = tuple(_DYNAMICS)
 HALF = 0.3  # block half-size
 RADIUS = 0.1  # agent radius
 REACH = HALF + RADIUS  # centre-to-centre distance at contact along an axis
@@ -73,15 +77,11 @@ class BlockPusher:
     success_dist = SUCCESS_DIST
 
     def __init__(self, physics: str | None = None, n_substeps: int = 10, dynamics: str = "authors"):
-        if dynamics not in XML_PATHS:
+        if dynamics not in _DYNAMICS:
             raise ValueError(f"unknown block pusher dynamics {dynamics!r}; choose from {', '.join(DYNAMICS)}")
         self.dynamics = dynamics
-        # demo files record the version: demos of one dynamics do not load into the other
-        self.version = 1 if dynamics == "light" else 2
-        self._push_gain = 0.6 if dynamics == "light" else 4.0  # expert: push step per unit of block error
-        # expert: how far the agent may sink into the block while pushing and still count as behind it
-        self._contact_slack = 0.03 if dynamics == "light" else 0.08
-        with open(XML_PATHS[dynamics]) as f:
+        xml, self.version, self._push_gain, self._contact_slack = _DYNAMICS[dynamics]
+        with open(os.path.join(os.path.dirname(__file__), "assets", xml)) as f:
             self.physics = Physics(f.read(), n_substeps=n_substeps, backend=physics)
 
     def __repr__(self) -> str:
@@ -152,7 +152,7 @@ class BlockPusher:
         is_behind = behind_gap > REACH - self._contact_slack
         clear_j = jnp.abs(a_j - b_j) > REACH + 0.05
         side = jnp.where(a_j >= b_j, 1.0, -1.0)
-        # slow down near the goal: the light block coasts on; the authors' creeps a quarter of the push
+        # slow down near the goal (push gain per dynamics, _DYNAMICS)
         push_len = jnp.clip(self._push_gain * jnp.abs(err @ ek), 0.03, STEP)
         t_push = ek * (a_k + s * push_len) + ej * b_j
         t_line = ek * (b_k - s * (REACH + 0.02)) + ej * b_j
