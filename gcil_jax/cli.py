@@ -14,14 +14,19 @@ from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INIT
 # the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
 
 
-def _positive_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
+def _int_at_least(lo: int):
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        return v
+    return parse
+
+
+_positive_int = _int_at_least(1)
 
 
 def _prob(s: str) -> float:
@@ -142,8 +147,13 @@ def parser() -> argparse.ArgumentParser:
                         f"(default {'on' if d.expert_replay else 'off'})")
     t.add_argument("--full-episodes", action=argparse.BooleanOptionalAction, default=None,
                    help="keep all T steps of every agent episode and built-in demo instead of ending it at its first "
-                        "success (the authors' Fetch runs: gym's Fetch never ends an episode, so their demos go on "
-                        "holding the cube at the goal); a --demos file's lengths are used as given (default off)")
+                        "success (the authors' Fetch runs: their episodes ended only at gym's TimeLimit, so their "
+                        "demos go on holding the cube at the goal); a --demos file's lengths are used as given "
+                        "(default off)")
+    t.add_argument("--sample-window", type=_int_at_least(0), default=None, metavar="W",
+                   help="sample only the first W steps of every agent episode and demo (0: no cap). The authors' "
+                        "Fetch runs saw steps 0-49 of each 100-step rollout (gym's 50-step TimeLimit ended their "
+                        "sampling window): --full-episodes --sample-window 50 (default 0)")
     t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
     t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
     t.add_argument("--disc-input", choices=DISC_INPUTS, default=None,

@@ -131,11 +131,17 @@ class Config:
     expert_replay: bool = False
     # Keep every episode's T transitions in the agent's buffer and the built-in demos instead of
     # ending it at its first success.  Transitions past a success are then sampled too (they
-    # still count as successes where the goal is met).  The authors' Fetch runs did this: gym's
-    # Fetch never ends an episode, so their demos go on holding the cube at the goal; their
-    # Four Rooms and Block Pusher envs ended episodes at the goal (the default, False).  A
-    # --demos file's lengths are used as given.
+    # still count as successes where the goal is met).  The authors' Fetch runs did this: their
+    # episodes ended only at gym's TimeLimit, not at the goal; their Four Rooms and Block Pusher
+    # envs ended episodes at the goal (the default, False).  A --demos file's lengths are used
+    # as given.
     full_episodes: bool = False
+    # Sample only the first W steps of each agent episode and demo (0: all of the part above).
+    # The authors' Fetch runs: gym registers FetchPickAndPlace with a 50-step TimeLimit, their
+    # rollouts ran 100 steps and marked `done` from step 50 on, and their sampler drew t (and
+    # future goals) only up to the first `done`, so the learner saw steps 0-49 of every
+    # 100-step rollout: --full-episodes --sample-window 50.
+    sample_window: int = 0
     # demonstrations
     n_demos: int = 20
     demo_seed: int = 0  # built-in demos; independent of the training seeds
@@ -257,6 +263,8 @@ class Config:
             raise ValueError(f"unknown train-success {self.train_success!r}; choose from {', '.join(TRAIN_SUCCESS)}")
         if self.reward_mix not in REWARD_MIXES:
             raise ValueError(f"unknown reward-mix {self.reward_mix!r}; choose from {', '.join(REWARD_MIXES)}")
+        if self.sample_window < 0:
+            raise ValueError(f"sample-window must be >= 0 (0: no cap), got {self.sample_window}")
         if self.disc_updates_per_cycle < 0 or self.disc_batch_size < 1:
             raise ValueError("disc-updates-per-cycle must be >= 0 and disc-batch-size >= 1")
         if any(h < 1 for h in self.hidden) or any(h < 1 for h in self.disc_hidden):

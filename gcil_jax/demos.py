@@ -67,6 +67,15 @@ def full_length(eps: Episodes) -> Episodes:
     return eps._replace(length=jnp.full_like(eps.length, eps.actions.shape[1]))
 
 
+def sampled_part(eps: Episodes, full: bool, window: int) -> Episodes:
+    """The part of each episode the learner samples from: all ``T`` steps when ``full`` (else up
+    to the first success, as collected), then at most the first ``window`` steps (0: no cap)."""
+    eps = full_length(eps) if full else eps
+    if window > 0:
+        eps = eps._replace(length=jnp.minimum(eps.length, window).astype(eps.length.dtype))
+    return eps
+
+
 # The paper's sub-optimal experts per task, (eps, sigma): REFERENCE.md.
 SUBOPTIMAL = {"four_rooms": (0.4, 1.5), "block_pusher": (0.5, 0.3), "fetch_pick_and_place": (0.4, 0.2),
               "fetch_stack_two": (0.1, 0.0)}

@@ -50,9 +50,9 @@ def load_demos(cfg: Config, env):
         eps, _ = dm.load(cfg.demos, env, require_actions=cfg.needs_actions,
                          what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
                          + (" --expert-replay" if cfg.expert_replay_on else ""))
-        return eps
+        return dm.sampled_part(eps, False, cfg.sample_window)
     demos = dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
-    return dm.full_length(demos) if cfg.full_episodes else demos
+    return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
 
 
 def build(cfg: Config):

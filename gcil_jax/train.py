@@ -22,7 +22,7 @@ from flax import struct
 from envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
-from gcil_jax.demos import collect_episodes, full_length
+from gcil_jax.demos import collect_episodes, sampled_part
 from gcil_jax.losses import Nets, actor_loss, critic_loss, disc_loss, gail_reward
 from gcil_jax.networks import Actor, Critic, Discriminator, Normalizer, disc_features
 
@@ -251,8 +251,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         info = {}
         if use_env:
             eps, succ = collect_episodes(env, lambda o, g, k: explore(learner, o, g, k), k_roll, cfg.n_envs)
-            if cfg.full_episodes:
-                eps = full_length(eps)
+            eps = sampled_part(eps, cfg.full_episodes, cfg.sample_window)
             learner = learner.replace(buffer=rb.add(learner.buffer, eps),
                                       norm=fold_episodes(learner.norm, eps, cfg.goal_norm_desired),
                                       env_steps=learner.env_steps + cfg.n_envs * T,

@@ -95,6 +95,8 @@ def test_cli_errors_are_one_line(tmp_path):
     assert r.returncode == 2 and "invalid choice" in r.stderr and "Traceback" not in r.stderr
     r = _cli("train", "--seeds", "0")
     assert r.returncode == 2 and "must be >= 1" in r.stderr
+    r = _cli("train", "--sample-window", "-1")
+    assert r.returncode == 2 and "must be >= 0" in r.stderr and "Traceback" not in r.stderr
     junk = tmp_path / "junk.npz"
     junk.write_text("x")
     r = _cli("train", "--algo", "bc", "--demos", str(junk), "--out", str(tmp_path / "r"), "--no-progress")
@@ -198,3 +200,12 @@ def test_full_episodes_keep_the_continuation_after_the_first_success(env, demos)
     np.testing.assert_allclose(np.asarray(cut.obs), np.asarray(demos.obs))
     after = np.asarray(full.ag)[np.arange(20), np.asarray(cut.length) + 1]
     assert np.asarray(env.is_success(after, full.goal)).mean() > 0.5  # the expert stays near its goal
+    # --sample-window caps what is sampled, cut or full, and leaves the rollouts themselves alone
+    w = int(np.median(np.asarray(cut.length)))
+    capped = load_demos(dataclasses.replace(cfg, full_episodes=False, sample_window=w), env)
+    np.testing.assert_array_equal(np.asarray(capped.length), np.minimum(np.asarray(cut.length), w))
+    assert (np.asarray(capped.length) < np.asarray(cut.length)).any()
+    full_w = load_demos(dataclasses.replace(cfg, sample_window=w), env)
+    assert np.all(np.asarray(full_w.length) == w)
+    np.testing.assert_allclose(np.asarray(full_w.obs), np.asarray(full.obs))
+    assert _train_config(parser().parse_args(["train", "--sample-window", "50"])).sample_window == 50
