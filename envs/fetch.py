@@ -160,6 +160,9 @@ class FetchPickAndPlace(_Fetch):
     goal_dim = 3
     horizon = 100
     success_dist = 0.05
+    # The authors' evaluation (and sampling) stopped at gym's 50-step TimeLimit for
+    # FetchPickAndPlace-v1: runs also log `coverage_50`, success within the first 50 steps.
+    authors_eval_steps = 50
 
     def sample_goal(self, key: jax.Array) -> jax.Array:
         k1, k2, k3 = jax.random.split(key, 3)

@@ -112,6 +112,12 @@ def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list
     return results
 
 
+# Metrics some tasks log beside coverage (gcil_jax.train.evaluate_metrics): a column of
+# curves.csv each, and a dash-dot line in the figure where a run logged it.
+SECOND_METRICS = {"goal_coverage": "whole goal within the threshold",  # block pusher
+                  "coverage_50": "success within the authors' 50 evaluation steps"}  # pick and place
+
+
 def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four_rooms",
           reference: bool = True) -> None:
     import matplotlib
@@ -122,14 +128,13 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     with open(os.path.join(out, "curves.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["label", "iteration", "env_steps", "updates", "wall_time", "coverage_mean", "coverage_std",
-                    "coverage_per_seed", "goal_coverage_mean"])
+                    "coverage_per_seed", *(f"{name}_mean" for name in SECOND_METRICS)])
         for label, rows in results.items():
             for r in rows:
                 cov = [v for k, v in r.items() if k.startswith("coverage_seed")]
-                gcov = r.get("goal_coverage")  # block pusher: the whole goal, where logged
                 w.writerow([label, r["iteration"], r["env_steps"], r["updates"], r["wall_time"],
                             f"{np.mean(cov):.4f}", f"{np.std(cov):.4f}", " ".join(f"{c:.4f}" for c in cov),
-                            "" if gcov is None else f"{gcov:.4f}"])
+                            *("" if r.get(name) is None else f"{r[name]:.4f}" for name in SECOND_METRICS)])
     fig, ax = plt.subplots(figsize=(7, 4.5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     refs = reference_curves(env) if reference else {}
@@ -140,9 +145,9 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
         m, s = cov.mean(1), cov.std(1)
         ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})")
         ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
-        if all("goal_coverage" in r for r in rows):
-            ax.plot(x, [r["goal_coverage"] for r in rows], color=c, lw=1, ls="-.",
-                    label=f"{label}: whole goal within the threshold")
+        for name, what in SECOND_METRICS.items():
+            if all(name in r for r in rows):
+                ax.plot(x, [r[name] for r in rows], color=c, lw=1, ls="-.", label=f"{label}: {what}")
         algo = label.split("_")[0] if label.split("_")[0] in REF_MODES else label
         if algo in REF_MODES and REF_MODES[algo] in refs:
             rx, rm, rs = refs[REF_MODES[algo]]

@@ -183,10 +183,10 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 row = {"iteration": it, "env_steps": env_steps, "updates": updates,
                        "coverage": float(cov.mean())}
                 row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(cov)})
-                if "goal_coverage" in metrics:  # block pusher: the whole 4-D goal within 0.3
-                    row["goal_coverage"] = float(metrics["goal_coverage"].mean())
-                    row.update({f"goal_coverage_seed{cfg.seed + i}": float(c)
-                                for i, c in enumerate(metrics["goal_coverage"])})
+                for name, vals in metrics.items():  # block pusher's goal_coverage, Pick & Place's coverage_50
+                    if name != "coverage":
+                        row[name] = float(vals.mean())
+                        row.update({f"{name}_seed{cfg.seed + i}": float(c) for i, c in enumerate(vals)})
                 means = {k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]}
                 row.update(means)
                 row.update(wall_time=round(elapsed(), 3),

@@ -53,7 +53,7 @@ class TrainFns(NamedTuple):
     chunk: Callable[[Learner], tuple[Learner, dict]]
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
     evaluate_goals: Callable[[Learner], jax.Array]  # -> (S, n_eval) reached?
-    evaluate_metrics: Callable[[Learner], dict]  # -> {"coverage": (S,), ["goal_coverage": (S,)]}
+    evaluate_metrics: Callable[[Learner], dict]  # -> {"coverage": (S,), ["goal_coverage" | "coverage_50": (S,)]}
     disc_logit: Callable  # (single-seed learner, obs, action, next_obs, goal) -> D logit
     policy: Callable  # (single-seed learner, obs, goal) -> action (deterministic)
     nets: Nets
@@ -286,28 +286,36 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return a
 
     def evaluate_one(learner: Learner, key, also_fn=None):
-        """Success flags over the evaluation goals: (coverage test,) or (coverage, ``also_fn``)."""
+        """Rollouts on the evaluation goals: (episodes, coverage flags[, ``also_fn`` flags])."""
         return collect_episodes(env, lambda o, g, k: eval_policy(learner, o, g, k), key, goals.shape[0],
-                                goals, coverage_test, also_fn)[1:]
+                                goals, coverage_test, also_fn)
 
     def eval_keys(learner):
         return jax.vmap(lambda k: jax.random.fold_in(k, 7))(learner.key)
 
     def evaluate_goals(learner):
-        return jax.vmap(lambda l, k: evaluate_one(l, k)[0])(learner, eval_keys(learner))
+        return jax.vmap(lambda l, k: evaluate_one(l, k)[1])(learner, eval_keys(learner))
 
     def evaluate(learner):
         return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
 
+    short = getattr(env, "authors_eval_steps", None)
+
     def evaluate_metrics(learner):
         """Per-seed evaluation metrics: ``coverage`` and, for tasks whose coverage reads part
         of the goal (block pusher: the block), ``goal_coverage``: the whole goal within the
-        success threshold at some step, the paper's wording."""
-        if not hasattr(env, "coverage_success"):
-            return {"coverage": evaluate(learner)}
-        succ, full = jax.vmap(lambda l, k: evaluate_one(l, k, env.is_success))(learner, eval_keys(learner))
-        return {"coverage": jnp.mean(succ.astype(jnp.float32), -1),
-                "goal_coverage": jnp.mean(full.astype(jnp.float32), -1)}
+        success threshold at some step, the paper's wording; for tasks whose authors
+        evaluated fewer steps than the horizon (Pick & Place: 50), ``coverage_<steps>``:
+        success within those first steps."""
+        also = env.is_success if hasattr(env, "coverage_success") else None
+        eps, succ, *full = jax.vmap(lambda l, k: evaluate_one(l, k, also))(learner, eval_keys(learner))
+        share = lambda flags: jnp.mean(flags.astype(jnp.float32), -1)  # noqa: E731
+        out = {"coverage": share(succ)}
+        if full:
+            out["goal_coverage"] = share(full[0])
+        if short is not None:
+            out[f"coverage_{short}"] = share(succ & (eps.length <= short))  # length = first success + 1
+        return out
 
     def disc_logit(learner, obs, action, next_obs, goal):
         return disc_apply(learner.disc, feats_of(learner.norm, obs, action, next_obs, goal))

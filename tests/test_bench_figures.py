@@ -214,7 +214,7 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}"])
     lines = (out / "curves.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[2].startswith("goalgail,2,50000,") and (out / "curves.png").exists()
-    assert lines[0].endswith(",goal_coverage_mean") and lines[2].endswith(",0.1500")  # block pusher's second metric
+    assert lines[0].endswith(",goal_coverage_mean,coverage_50_mean") and lines[2].endswith(",0.1500,")  # block pusher's
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
     assert "expected LABEL=DIR" in capsys.readouterr().err

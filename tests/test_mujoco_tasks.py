@@ -1,5 +1,7 @@
 """Every MuJoCo task: the MJX and C MuJoCo backends agree, the scripted expert succeeds,
 the success test reads the right coordinates, and every method runs from the CLI."""
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -119,8 +121,13 @@ def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
     rc = main(["train", "--env", name, "--algo", algo, "--physics", "mujoco", "--out", str(tmp_path / "run"),
                "--total-steps", str(steps), "--n-envs", "2", "--updates-per-cycle", "4", "--cycles-per-chunk", "1",
                "--chunks-per-iter", "1", "--hidden", "16,16", "--batch-size", "16", "--expert-batch-size", "8",
-               "--n-demos", "4", "--disc-updates-per-cycle", "2", "--buffer-episodes", "8", "--no-progress"])
+               "--n-demos", "4", "--disc-updates-per-cycle", "2", "--buffer-episodes", "8", "--no-progress",
+               "--full-episodes", "--sample-window", "50"])
     assert rc == 0
     out = capsys.readouterr().out
     assert "coverage" in out
     assert (tmp_path / "run" / "metrics.csv").exists()
+    row = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
+    # success within the authors' 50 evaluation steps is a subset of success within T = 100
+    assert 0.0 <= row["coverage_50"] <= row["coverage"] <= 1.0 and row["coverage_50_seed0"] == row["coverage_50"]
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["sample_window"] == 50
