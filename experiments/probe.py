@@ -52,7 +52,11 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
                     "cube_moved_share": float(np.mean(np.linalg.norm(cube[:, -1] - cube[:, 0], axis=-1) > 0.03)),
                     "cube_lifted_share": float(np.mean(cube[..., 2].max(1) - cube[:, 0, 2] > 0.02)),
                     "cube_to_goal_start": float(to_goal[:, 0].mean()),
-                    "cube_to_goal_closest": float(to_goal.min(1).mean())})
+                    "cube_to_goal_closest": float(to_goal.min(1).mean()),
+                    "gripper_travel": float(np.linalg.norm(grip[:, -1] - grip[:, 0], axis=-1).mean())})
+    act = np.asarray(eps.actions)
+    out["action_saturated_share"] = float(np.mean(np.abs(act) > 0.99))  # a policy pinned at its bounds
+    out["action_mean"] = np.round(act.mean((0, 1)), 3).tolist()
     if cfg.uses_disc:
         def logits(o, a, goal, length):
             """Mean D logit over each episode's transitions (padding past ``length`` left out)."""
