@@ -23,6 +23,7 @@ import dataclasses
 import glob
 import json
 import os
+import re
 import time
 
 import numpy as np
@@ -113,9 +114,20 @@ def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list
 
 
 # Metrics some tasks log beside coverage (gcil_jax.train.evaluate_metrics): a column of
-# curves.csv each, and a dash-dot line in the figure where a run logged it.
-SECOND_METRICS = {"goal_coverage": "whole goal within the threshold",  # block pusher
-                  "coverage_50": "success within the authors' 50 evaluation steps"}  # pick and place
+# curves.csv each, and a dash-dot line in the figure over the rows that logged it.
+SECOND_METRICS = ("goal_coverage", "coverage_50")  # block pusher; pick and place (always columns)
+
+
+def second_metrics(results: dict[str, list[dict]]) -> list[str]:
+    """The columns: SECOND_METRICS, then any other ``coverage_<steps>`` a run logged."""
+    seen = {k for rows in results.values() for r in rows for k in r if re.fullmatch(r"coverage_\d+", k)}
+    return [*SECOND_METRICS, *sorted(seen - set(SECOND_METRICS))]
+
+
+def _metric_label(name: str) -> str:
+    if name == "goal_coverage":
+        return "whole goal within the threshold"
+    return f"success within the authors' {name.split('_')[1]} evaluation steps"
 
 
 def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four_rooms",
@@ -128,13 +140,13 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     with open(os.path.join(out, "curves.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["label", "iteration", "env_steps", "updates", "wall_time", "coverage_mean", "coverage_std",
-                    "coverage_per_seed", *(f"{name}_mean" for name in SECOND_METRICS)])
+                    "coverage_per_seed", *(f"{name}_mean" for name in second_metrics(results))])
         for label, rows in results.items():
             for r in rows:
                 cov = [v for k, v in r.items() if k.startswith("coverage_seed")]
                 w.writerow([label, r["iteration"], r["env_steps"], r["updates"], r["wall_time"],
                             f"{np.mean(cov):.4f}", f"{np.std(cov):.4f}", " ".join(f"{c:.4f}" for c in cov),
-                            *("" if r.get(name) is None else f"{r[name]:.4f}" for name in SECOND_METRICS)])
+                            *("" if r.get(name) is None else f"{r[name]:.4f}" for name in second_metrics(results))])
     fig, ax = plt.subplots(figsize=(7, 4.5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     refs = reference_curves(env) if reference else {}
@@ -145,9 +157,11 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
         m, s = cov.mean(1), cov.std(1)
         ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})")
         ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
-        for name, what in SECOND_METRICS.items():
-            if all(name in r for r in rows):
-                ax.plot(x, [r[name] for r in rows], color=c, lw=1, ls="-.", label=f"{label}: {what}")
+        for name in second_metrics(results):
+            has = np.array([name in r for r in rows])  # a resumed older run logs it from some row on
+            if has.any():
+                ax.plot(x[has], [r[name] for r in rows if name in r], color=c, lw=1, ls="-.",
+                        label=f"{label}: {_metric_label(name)}")
         algo = label.split("_")[0] if label.split("_")[0] in REF_MODES else label
         if algo in REF_MODES and REF_MODES[algo] in refs:
             rx, rm, rs = refs[REF_MODES[algo]]

@@ -21,7 +21,7 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
     import jax
     import jax.numpy as jnp
 
-    from gcil_jax.demos import collect_episodes
+    from gcil_jax.demos import collect_episodes, sampled_part
     from gcil_jax.driver import load_demos, restore_run
 
     cfg, env, fns, learner, _ = restore_run(run_dir)
@@ -71,7 +71,9 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
         demos = load_demos(cfg, env)
         out["disc_logit_expert"] = float(logits(np.asarray(demos.obs), np.asarray(demos.actions),
                                                 np.asarray(demos.goal), demos.length).mean())
-        per_ep = logits(obs, np.asarray(eps.actions), g, eps.length)
+        # the policy's episodes over the span D was trained on (the demos are cut the same way)
+        per_ep = logits(obs, np.asarray(eps.actions), g,
+                        sampled_part(eps, cfg.full_episodes, cfg.sample_window).length)
         ok = np.asarray(succ).astype(bool)
         out["disc_logit_policy"] = float(per_ep.mean())
         # a useful shaping reward scores the policy's successful episodes above its failures

@@ -76,7 +76,7 @@ def schedule_preset(name: str, env: str) -> dict:
 LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
                           "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
                           "goal_norm": "achieved", "full_episodes": False,
-                          "pusher_dynamics": "light"}
+                          "pusher_dynamics": "light", "sample_window": 0}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -209,12 +209,14 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     (run_dir / "config.json").write_text(json.dumps({"env": "fetch_pick_and_place"}))
     rows = [dict(iteration=i, env_steps=25_000 * i, updates=10_000 * i, wall_time=10.0 * i,
                  coverage=c, coverage_seed0=c, goal_coverage=c / 2) for i, c in enumerate([0.1, 0.3, 0.2], 1)]
+    rows[2]["coverage_30"] = 0.05  # a metric logged from some row on (a resumed older run)
     (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     out = tmp_path / "out"
     compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}"])
     lines = (out / "curves.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[2].startswith("goalgail,2,50000,") and (out / "curves.png").exists()
-    assert lines[0].endswith(",goal_coverage_mean,coverage_50_mean") and lines[2].endswith(",0.1500,")  # block pusher's
+    assert lines[0].endswith(",goal_coverage_mean,coverage_50_mean,coverage_30_mean")
+    assert lines[2].endswith(",0.1500,,") and lines[3].endswith(",0.1000,,0.0500")
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
     assert "expected LABEL=DIR" in capsys.readouterr().err

@@ -109,3 +109,43 @@ def test_polyak_targets(env, per_update, polyak):
             np.testing.assert_array_equal(np.asarray(t), np.asarray(o))
         else:  # polyak 1: targets never move
             np.testing.assert_array_equal(np.asarray(t), i)
+
+
+def test_sample_window_caps_what_the_agent_buffer_samples(env, demos):
+    fns = tr.make_train(tiny(algo="her", full_episodes=True, sample_window=7), env, demos)
+    L, _ = fns.chunk(fns.init(jnp.arange(1)))
+    n = int(L.buffer.size[0])
+    assert n > 0 and np.all(np.asarray(L.buffer.length[0])[:n] == 7)  # all T steps kept, then capped at 7
+    fns = tr.make_train(tiny(algo="her", sample_window=7), env, demos)
+    L, _ = fns.chunk(fns.init(jnp.arange(1)))
+    lengths = np.asarray(L.buffer.length[0])[:int(L.buffer.size[0])]
+    assert lengths.max() <= 7 and lengths.min() >= 1
+
+
+def test_coverage_within_the_authors_steps_against_a_numpy_first_success(env, demos):
+    import dataclasses
+
+    from envs.four_rooms import FourRooms
+    from gcil_jax.demos import collect_episodes
+
+    cfg = tiny(algo="her")
+    fns = tr.make_train(cfg, env, demos)
+    L, _ = fns.chunk(fns.init(jnp.arange(1)))
+    # the evaluation's rollouts (its key), the first success read from the trajectory in NumPy
+    one = jax.tree.map(lambda x: x[0], L)
+    goals = env.eval_goals()
+    eps, _ = collect_episodes(env, lambda o, g, k: fns.policy(one, o, g), jax.random.fold_in(L.key[0], 7),
+                              goals.shape[0], goals)
+    hit = np.linalg.norm(np.asarray(eps.ag)[:, 1:] - np.asarray(goals)[:, None], axis=-1) < env.success_dist
+    first = np.where(hit.any(1), hit.argmax(1), env.horizon)  # index of the first transition at the goal
+    assert (first < env.horizon).any()  # some evaluation goals lie next to the start
+    k = int(first[first < env.horizon].max()) + 1  # the last success falls on the k-th step exactly
+
+    @dataclasses.dataclass(frozen=True)
+    class Short(FourRooms):
+        authors_eval_steps: int = k
+
+    m = {name: float(v[0]) for name, v in tr.make_train(cfg, Short(walls=env.walls), demos).evaluate_metrics(L).items()}
+    assert m["coverage"] == pytest.approx(np.mean(first < env.horizon))
+    assert m[f"coverage_{k}"] == pytest.approx(np.mean(first < k))
+    assert m[f"coverage_{k}"] == pytest.approx(m["coverage"])  # every success by step k, the last at k
