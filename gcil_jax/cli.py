@@ -160,7 +160,10 @@ def parser() -> argparse.ArgumentParser:
                    help=f"discriminator input: sg = (s,g), ssg = (s,s',g), sag = (s,a,g); sg and ssg need no expert actions (default {d.disc_input})")
     t.add_argument("--reward-mix", choices=REWARD_MIXES, default=None,
                    help="original: r = delta*log D (the authors' logged Four Rooms runs); "
-                        f"paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1) (default {d.reward_mix}; --schedule paper: original)")
+                        "paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1); "
+                        "capped: r = 1[success] + delta*log D with critic targets capped at 0, so a success's target is 0 "
+                        "whatever D says (the authors' Fetch code) "
+                        f"(default {d.reward_mix}; --schedule paper: original)")
     t.add_argument("--train-success", choices=TRAIN_SUCCESS, default=None,
                    help="training success (indicator reward and termination) of a sampled transition: threshold = "
                         "the task's test; exact = only goal == next achieved goal, the paper's 1[s_{t+1} == g] and "

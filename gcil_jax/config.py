@@ -20,7 +20,7 @@ DEMO_ALGOS = ("bc", "bc_her", "gail", "goalgail")  # algorithms that read demons
 DISC_ALGOS = ("gail", "goalgail")  # algorithms with a discriminator reward
 BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need expert actions)
 DISC_INPUTS = ("sg", "ssg", "sag")
-REWARD_MIXES = ("original", "paper")
+REWARD_MIXES = ("original", "paper", "capped")
 PHYSICS = ("auto", "mjx", "mujoco")
 PUSHER_DYNAMICS = ("authors", "light")  # envs.block_pusher.DYNAMICS (checked by a test)
 LR_DECAYS = ("none", "linear", "cosine")
@@ -172,7 +172,11 @@ class Config:
     # 1[s_{t+1} == g] (the authors' Block Pusher code, her_use_eps=False).  Evaluation always
     # uses the task's test.
     train_success: str = "threshold"
-    reward_mix: str = "paper"  # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0)
+    # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0);
+    # capped: 1[success] + delta*log D with critic targets capped at 0, so a success's
+    # target is 0 whatever D says (the authors' Fetch code: PnPEnv's goal_weight 1 in the
+    # reward, the variant's goal_weight 0 as the clip)
+    reward_mix: str = "paper"
     delta: float = 0.3
     delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)
     # evaluation

@@ -23,18 +23,22 @@ class Nets(NamedTuple):
     norm_clip: float
 
 
+def td_target(target_actor, target_critic, nets: Nets, norm: Normalizer, batch: Transition,
+              reward: jax.Array, done: jax.Array, gamma: float, clip_lo: float, clip_hi: float):
+    """``clip(r + gamma (1 - done) Q'(s', pi'(s')), clip_lo, clip_hi)``: the bootstrap is cut
+    where the transition reaches the goal (termination at success)."""
+    o2, g = norm(batch.next_obs, batch.goal, nets.norm_clip)
+    q2 = nets.critic(target_critic, o2, g, nets.actor(target_actor, o2, g))
+    return jax.lax.stop_gradient(jnp.clip(reward + gamma * (1.0 - done) * q2, clip_lo, clip_hi))
+
+
 def critic_loss(critic_params, target_actor, target_critic, nets: Nets, norm: Normalizer,
                 batch: Transition, reward: jax.Array, done: jax.Array, gamma: float,
                 clip_lo: float, clip_hi: float):
-    """Mean squared TD error with a target clipped to ``[clip_lo, clip_hi]``; the
-    bootstrap is cut where the transition reaches the goal (termination at success)."""
+    """Mean squared TD error against :func:`td_target`."""
     o, g = norm(batch.obs, batch.goal, nets.norm_clip)
-    o2, _ = norm(batch.next_obs, batch.goal, nets.norm_clip)
     q = nets.critic(critic_params, o, g, batch.action)
-    a2 = nets.actor(target_actor, o2, g)
-    q2 = nets.critic(target_critic, o2, g, a2)
-    y = jnp.clip(reward + gamma * (1.0 - done) * q2, clip_lo, clip_hi)
-    y = jax.lax.stop_gradient(y)
+    y = td_target(target_actor, target_critic, nets, norm, batch, reward, done, gamma, clip_lo, clip_hi)
     td = q - y
     return jnp.mean(td**2), {"critic_loss": jnp.mean(td**2), "q_mean": jnp.mean(q)}
 

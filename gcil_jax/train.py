@@ -23,7 +23,7 @@ from envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.demos import collect_episodes, sampled_part
-from gcil_jax.losses import Nets, actor_loss, critic_loss, disc_loss, gail_reward
+from gcil_jax.losses import Nets, actor_loss, critic_loss, disc_loss, gail_reward, td_target
 from gcil_jax.networks import Actor, Critic, Discriminator, Normalizer, disc_features
 
 TRACE_COUNT = {"chunk": 0}  # incremented at trace time; tests use it to catch recompiles
@@ -61,6 +61,7 @@ class TrainFns(NamedTuple):
     update_one: Callable  # unjitted single-seed update (benchmarks, tests)
     disc_update_one: Callable  # unjitted single-seed discriminator update (benchmarks)
     reward: Callable  # (single-seed learner, batch) -> (reward, done)
+    target: Callable  # (single-seed learner, batch) -> the critic's clipped TD target
 
 
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
@@ -125,9 +126,10 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     gamma = env.gamma if cfg.gamma is None else cfg.gamma
     use_env, use_demos, use_disc = cfg.uses_env, cfg.uses_demos, cfg.uses_disc
     if use_disc:
-        # r = w_task * 1[success] + delta * log D;  log D >= log(1e-8)
-        w_task = (1.0 - cfg.delta) if cfg.reward_mix == "paper" else 0.0
-        clip_lo, clip_hi = cfg.delta * float(jnp.log(1e-8)) / (1.0 - gamma), w_task
+        # r = w_task * 1[success] + delta * log D;  log D >= log(1e-8); targets <= clip_hi
+        w_task = {"paper": 1.0 - cfg.delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix]
+        clip_lo = cfg.delta * float(jnp.log(1e-8)) / (1.0 - gamma)
+        clip_hi = 0.0 if cfg.reward_mix == "capped" else w_task
     else:
         w_task = 1.0
         clip_lo, clip_hi = 0.0, w_task  # rewards are 1[success] in [0, w_task]
@@ -320,6 +322,11 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     def disc_logit(learner, obs, action, next_obs, goal):
         return disc_apply(learner.disc, feats_of(learner.norm, obs, action, next_obs, goal))
 
+    def target(learner, batch):
+        reward, done = reward_fn(learner, batch)
+        return td_target(learner.target_actor, learner.target_critic, nets, learner.norm, batch,
+                         reward, done, gamma, clip_lo, clip_hi)
+
     return TrainFns(
         init=jax.jit(jax.vmap(init_one)),
         chunk=jax.jit(chunk, donate_argnums=0),
@@ -333,4 +340,5 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         update_one=update,
         disc_update_one=disc_update,
         reward=jax.jit(reward_fn),
+        target=jax.jit(target),
     )

@@ -204,3 +204,24 @@ def test_expert_replay_puts_expert_rows_into_the_q_batch(env, demos, monkeypatch
     one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), learner)
     jax.eval_shape(fns.update_one, one, jax.random.PRNGKey(1))
     assert (seen["critic"], seen["actor"], seen["bc"]) == want
+
+
+def test_capped_reward_mix_gives_successes_target_zero(env, demos):
+    """--reward-mix capped (the authors' Fetch code): r = 1[success] + delta log D, targets
+    capped at 0, so a success's target is 0 whatever D says; elsewhere it is the original
+    mix's target (both rewards are delta log D there)."""
+    cfg = tiny(algo="goalgail", reward_mix="original")
+    fns = make_train(cfg, env, demos)
+    L, _ = fns.chunk(fns.init(jnp.arange(1)))
+    one = jax.tree.map(lambda x: x[0], L)
+    batch = rb.sample(one.buffer, jax.random.PRNGKey(0), 256, 1.0)
+    capped = make_train(dataclasses.replace(cfg, reward_mix="capped"), env, demos)
+    r_o, done = fns.reward(one, batch)
+    r_c, done_c = capped.reward(one, batch)
+    np.testing.assert_array_equal(np.asarray(done), np.asarray(done_c))
+    np.testing.assert_allclose(np.asarray(r_c), np.asarray(r_o) + np.asarray(done), atol=1e-6)
+    y_o, y_c = np.asarray(fns.target(one, batch)), np.asarray(capped.target(one, batch))
+    succ = np.asarray(done) == 1
+    assert 0.2 < succ.mean() < 1.0
+    assert (y_c[succ] == 0.0).all() and (y_o[succ] < 0.0).all()  # original: delta log D < 0
+    np.testing.assert_allclose(y_c[~succ], y_o[~succ], atol=1e-6)
