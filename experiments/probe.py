@@ -6,6 +6,8 @@ moved, in which direction, how close the agent got to its own (a, b) goal.  Pick
 close the gripper came to the cube, how often the cube moved or was lifted, how close it came to
 its goal.  Both: the discriminator's mean logit on the expert's transitions against the
 policy's, split by the policy's successful and failed episodes (gail / goalgail runs);
+at the demos' states, the critic's value of the expert's action against the policy's and the
+distance between the two actions (runs with a critic);
 ``--policy-from OTHER_RUN`` rolls out another run's policy (e.g. a HER run that solves the
 task) to see whether this run's discriminator scores success above failure.  Used for issue 4's diagnosis (README, "MuJoCo tasks").
 """
@@ -54,6 +56,8 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
                     "cube_to_goal_start": float(to_goal[:, 0].mean()),
                     "cube_to_goal_closest": float(to_goal.min(1).mean()),
                     "gripper_travel": float(np.linalg.norm(grip[:, -1] - grip[:, 0], axis=-1).mean())})
+    if cfg.uses_env:  # does the critic rank the expert's own action above the policy's at demo states?
+        out.update(critic_at_demos(cfg, env, fns, one))
     act = np.asarray(eps.actions)
     out["action_saturated_share"] = float(np.mean(np.abs(act) > 0.99))  # a policy pinned at its bounds
     out["action_mean"] = np.round(act.mean((0, 1)), 3).tolist()
@@ -80,6 +84,30 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
         out["disc_logit_policy_success"] = float(per_ep[ok].mean()) if ok.any() else None
         out["disc_logit_policy_failure"] = float(per_ep[~ok].mean()) if (~ok).any() else None
     return out
+
+
+def critic_at_demos(cfg, env, fns, one) -> dict:
+    """Q(s, a_expert, g) against Q(s, pi(s, g), g) over the demos' transitions (within the span the
+    learner samples), and how far the policy's action is from the expert's there."""
+    import jax.numpy as jnp
+
+    from gcil_jax.demos import sampled_part
+    from gcil_jax.driver import load_demos
+
+    d = sampled_part(load_demos(cfg, env), cfg.full_episodes, cfg.sample_window)
+    obs, act, goal = np.asarray(d.obs[:, :-1]), np.asarray(d.actions), np.asarray(d.goal)
+    n, t = act.shape[:2]
+    valid = (np.arange(t)[None] < np.asarray(d.length)[:, None]).reshape(-1)
+    o = jnp.asarray(obs.reshape(n * t, -1)[valid])
+    a = jnp.asarray(act.reshape(n * t, -1)[valid])
+    g = jnp.asarray(np.repeat(goal[:, None], t, 1).reshape(n * t, -1)[valid])
+    on, gn = one.norm(o, g, fns.nets.norm_clip)
+    pi = fns.nets.actor(one.actor, on, gn)
+    q_e = np.asarray(fns.nets.critic(one.critic, on, gn, a))
+    q_pi = np.asarray(fns.nets.critic(one.critic, on, gn, pi))
+    return {"q_demo_expert_action": float(q_e.mean()), "q_demo_policy_action": float(q_pi.mean()),
+            "q_prefers_policy_share": float(np.mean(q_pi > q_e)),
+            "policy_expert_action_l2": float(np.linalg.norm(np.asarray(pi) - np.asarray(a), axis=-1).mean())}
 
 
 def main(argv=None) -> int:
