@@ -131,3 +131,9 @@ def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
     # success within the authors' 50 evaluation steps is a subset of success within T = 100
     assert 0.0 <= row["coverage_50"] <= row["coverage"] <= 1.0 and row["coverage_50_seed0"] == row["coverage_50"]
     assert json.loads((tmp_path / "run" / "config.json").read_text())["sample_window"] == 50
+    # the diagnosis tool reads the same run directory
+    from experiments.probe import probe
+    out = probe(str(tmp_path / "run"))
+    assert out["episodes"] == 100 and 0.0 <= out["cube_moved_share"] <= 1.0
+    assert 0.0 <= out["q_prefers_policy_share"] <= 1.0 and out["policy_expert_action_l2"] >= 0.0
+    assert all(np.isfinite(out[k]) for k in ("q_demo_expert_action", "q_demo_policy_action", "disc_logit_expert"))
