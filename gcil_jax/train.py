@@ -302,13 +302,28 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return jnp.mean(evaluate_goals(learner).astype(jnp.float32), axis=-1)
 
     short = getattr(env, "authors_eval_steps", None)
+    critic_on_demos = use_env and (expert_replay or cfg.uses_bc)  # a critic, and demos with actions
+
+    def demo_q(learner):
+        """At the demos' transitions (the stored span): the share where the critic values the
+        policy's action above the expert's own, and the mean Q(s, a_expert) - Q(s, pi(s))."""
+        ex = learner.expert
+        valid = (jnp.arange(T)[None, :] < ex.length[:, None]).astype(jnp.float32)
+        goal = jnp.broadcast_to(ex.goal[:, None], ex.actions.shape[:2] + ex.goal.shape[-1:])
+        o, g = learner.norm(ex.obs[:, :-1], goal, nets.norm_clip)
+        q_e = nets.critic(learner.critic, o, g, ex.actions)
+        q_pi = nets.critic(learner.critic, o, g, nets.actor(learner.actor, o, g))
+        mean = lambda x: jnp.sum(x * valid) / jnp.maximum(jnp.sum(valid), 1.0)  # noqa: E731
+        return mean((q_pi > q_e).astype(jnp.float32)), mean(q_e - q_pi)
 
     def evaluate_metrics(learner):
         """Per-seed evaluation metrics: ``coverage`` and, for tasks whose coverage reads part
         of the goal (block pusher: the block), ``goal_coverage``: the whole goal within the
         success threshold at some step, the paper's wording; for tasks whose authors
         evaluated fewer steps than the horizon (Pick & Place: 50), ``coverage_<steps>``:
-        success within those first steps."""
+        success within those first steps.  Runs with a critic and expert actions (expert replay,
+        BC) add ``demo_q_prefers_policy`` and ``demo_q_gap`` (:func:`demo_q`): whether the critic
+        is being exploited at the demos' states."""
         also = env.is_success if hasattr(env, "coverage_success") else None
         eps, succ, *full = jax.vmap(lambda l, k: evaluate_one(l, k, also))(learner, eval_keys(learner))
         share = lambda flags: jnp.mean(flags.astype(jnp.float32), -1)  # noqa: E731
@@ -317,6 +332,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             out["goal_coverage"] = share(full[0])
         if short is not None:
             out[f"coverage_{short}"] = share(succ & (eps.length <= short))  # length = first success + 1
+        if critic_on_demos:
+            out["demo_q_prefers_policy"], out["demo_q_gap"] = jax.vmap(demo_q)(learner)
         return out
 
     def disc_logit(learner, obs, action, next_obs, goal):

@@ -149,3 +149,31 @@ def test_coverage_within_the_authors_steps_against_a_numpy_first_success(env, de
     assert m["coverage"] == pytest.approx(np.mean(first < env.horizon))
     assert m[f"coverage_{k}"] == pytest.approx(np.mean(first < k))
     assert m[f"coverage_{k}"] == pytest.approx(m["coverage"])  # every success by step k, the last at k
+
+
+def test_demo_q_metrics_against_a_per_transition_loop(env, demos):
+    """demo_q_prefers_policy / demo_q_gap (runs with expert replay or BC) against a loop over
+    the demos, each cut to its valid transitions in NumPy; runs without expert actions in the
+    batch do not log them."""
+    cfg = tiny(algo="goalgail", expert_replay=True)
+    fns = tr.make_train(cfg, env, demos)
+    L, _ = fns.chunk(fns.init(jnp.arange(2)))
+    m = fns.evaluate_metrics(L)
+    assert "demo_q_prefers_policy" not in fns_keys(tr.make_train(tiny(algo="her"), env, demos), L)
+    for s in range(2):
+        one = jax.tree.map(lambda x: x[s], L)
+        prefer, gap = [], []
+        for i in range(demos.obs.shape[0]):
+            n = int(demos.length[i])
+            obs, act = np.asarray(demos.obs[i, :n]), np.asarray(demos.actions[i, :n])
+            o, g = one.norm(obs, np.repeat(np.asarray(demos.goal[i])[None], n, 0), fns.nets.norm_clip)
+            q_e = np.asarray(fns.nets.critic(one.critic, o, g, act))
+            q_pi = np.asarray(fns.nets.critic(one.critic, o, g, fns.nets.actor(one.actor, o, g)))
+            prefer.extend(q_pi > q_e), gap.extend(q_e - q_pi)
+        assert 0.0 < np.mean(prefer) < 1.0
+        assert float(m["demo_q_prefers_policy"][s]) == pytest.approx(np.mean(prefer), abs=1e-6)
+        assert float(m["demo_q_gap"][s]) == pytest.approx(np.mean(gap), rel=1e-4, abs=1e-6)
+
+
+def fns_keys(fns, L):
+    return set(fns.evaluate_metrics(L))
