@@ -56,8 +56,8 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
                     "cube_to_goal_start": float(to_goal[:, 0].mean()),
                     "cube_to_goal_closest": float(to_goal.min(1).mean()),
                     "gripper_travel": float(np.linalg.norm(grip[:, -1] - grip[:, 0], axis=-1).mean())})
-    if cfg.uses_env:  # does the critic rank the expert's own action above the policy's at demo states?
-        out.update(critic_at_demos(cfg, env, fns, one))
+    if cfg.uses_env and cfg.uses_demos:  # does the critic rank the expert's own action above the policy's at demo states?
+        out.update(critic_at_demos(fns, one))
     act = np.asarray(eps.actions)
     out["action_saturated_share"] = float(np.mean(np.abs(act) > 0.99))  # a policy pinned at its bounds
     out["action_mean"] = np.round(act.mean((0, 1)), 3).tolist()
@@ -86,28 +86,11 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
     return out
 
 
-def critic_at_demos(cfg, env, fns, one) -> dict:
-    """Q(s, a_expert, g) against Q(s, pi(s, g), g) over the demos' transitions (within the span the
-    learner samples), and how far the policy's action is from the expert's there."""
-    import jax.numpy as jnp
-
-    from gcil_jax.demos import sampled_part
-    from gcil_jax.driver import load_demos
-
-    d = sampled_part(load_demos(cfg, env), cfg.full_episodes, cfg.sample_window)
-    obs, act, goal = np.asarray(d.obs[:, :-1]), np.asarray(d.actions), np.asarray(d.goal)
-    n, t = act.shape[:2]
-    valid = (np.arange(t)[None] < np.asarray(d.length)[:, None]).reshape(-1)
-    o = jnp.asarray(obs.reshape(n * t, -1)[valid])
-    a = jnp.asarray(act.reshape(n * t, -1)[valid])
-    g = jnp.asarray(np.repeat(goal[:, None], t, 1).reshape(n * t, -1)[valid])
-    on, gn = one.norm(o, g, fns.nets.norm_clip)
-    pi = fns.nets.actor(one.actor, on, gn)
-    q_e = np.asarray(fns.nets.critic(one.critic, on, gn, a))
-    q_pi = np.asarray(fns.nets.critic(one.critic, on, gn, pi))
-    return {"q_demo_expert_action": float(q_e.mean()), "q_demo_policy_action": float(q_pi.mean()),
-            "q_prefers_policy_share": float(np.mean(q_pi > q_e)),
-            "policy_expert_action_l2": float(np.linalg.norm(np.asarray(pi) - np.asarray(a), axis=-1).mean())}
+def critic_at_demos(fns, one) -> dict:
+    """The critic at the demos' transitions (``TrainFns.demo_q``, the run's expert buffer)."""
+    d = {k: float(v) for k, v in fns.demo_q(one).items()}
+    return {"q_demo_expert_action": d["q_expert"], "q_demo_policy_action": d["q_policy"],
+            "q_prefers_policy_share": d["prefers_policy"], "policy_expert_action_l2": d["action_l2"]}
 
 
 def main(argv=None) -> int:

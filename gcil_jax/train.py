@@ -62,6 +62,7 @@ class TrainFns(NamedTuple):
     disc_update_one: Callable  # unjitted single-seed discriminator update (benchmarks)
     reward: Callable  # (single-seed learner, batch) -> (reward, done)
     target: Callable  # (single-seed learner, batch) -> the critic's clipped TD target
+    demo_q: Callable  # (single-seed learner) -> the critic at the demos' transitions (dict)
 
 
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
@@ -306,15 +307,19 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
 
     def demo_q(learner):
         """At the demos' transitions (the stored span): the share where the critic values the
-        policy's action above the expert's own, and the mean Q(s, a_expert) - Q(s, pi(s))."""
+        policy's action above the expert's own (``prefers_policy``), the mean Q(s, a_expert) -
+        Q(s, pi(s)) (``gap``), both means, and the mean distance between the two actions."""
         ex = learner.expert
         valid = (jnp.arange(T)[None, :] < ex.length[:, None]).astype(jnp.float32)
         goal = jnp.broadcast_to(ex.goal[:, None], ex.actions.shape[:2] + ex.goal.shape[-1:])
         o, g = learner.norm(ex.obs[:, :-1], goal, nets.norm_clip)
         q_e = nets.critic(learner.critic, o, g, ex.actions)
-        q_pi = nets.critic(learner.critic, o, g, nets.actor(learner.actor, o, g))
+        pi = nets.actor(learner.actor, o, g)
+        q_pi = nets.critic(learner.critic, o, g, pi)
         mean = lambda x: jnp.sum(x * valid) / jnp.maximum(jnp.sum(valid), 1.0)  # noqa: E731
-        return mean((q_pi > q_e).astype(jnp.float32)), mean(q_e - q_pi)
+        return {"prefers_policy": mean((q_pi > q_e).astype(jnp.float32)), "gap": mean(q_e - q_pi),
+                "q_expert": mean(q_e), "q_policy": mean(q_pi),
+                "action_l2": mean(jnp.linalg.norm(pi - ex.actions, axis=-1))}
 
     def evaluate_metrics(learner):
         """Per-seed evaluation metrics: ``coverage`` and, for tasks whose coverage reads part
@@ -333,7 +338,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         if short is not None:
             out[f"coverage_{short}"] = share(succ & (eps.length <= short))  # length = first success + 1
         if critic_on_demos:
-            out["demo_q_prefers_policy"], out["demo_q_gap"] = jax.vmap(demo_q)(learner)
+            dq = jax.vmap(demo_q)(learner)
+            out["demo_q_prefers_policy"], out["demo_q_gap"] = dq["prefers_policy"], dq["gap"]
         return out
 
     def disc_logit(learner, obs, action, next_obs, goal):
@@ -358,4 +364,5 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         disc_update_one=disc_update,
         reward=jax.jit(reward_fn),
         target=jax.jit(target),
+        demo_q=jax.jit(demo_q),
     )
