@@ -134,6 +134,10 @@ def parser() -> argparse.ArgumentParser:
                    help=f"weight of the actor's action penalty mean(pi^2) (default {d.action_l2}; OpenAI baselines' HER uses 1.0)")
     t.add_argument("--polyak-per-update", action=argparse.BooleanOptionalAction, default=None,
                    help="average the targets after every update instead of once per cycle")
+    t.add_argument("--twin-q", action=argparse.BooleanOptionalAction, default=None,
+                   help="two critics, the smaller one's value as the TD target (TD3's clipped double Q; not the paper's)")
+    t.add_argument("--target-noise", type=_nonneg, default=None,
+                   help=f"std of clipped Gaussian noise on the target action (TD3's target smoothing, 0.2 there; default {d.target_noise})")
     t.add_argument("--buffer-episodes", type=_positive_int, default=None,
                    help="replay capacity in episodes per seed (default: 1e6 transitions' worth)")
     t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")

@@ -108,6 +108,12 @@ class Config:
     net_init: str = "lecun"  # actor/critic weights: lecun (flax default), glorot (TF1's, the authors'), orthogonal
     polyak: float = 0.95
     polyak_per_update: bool = False  # False: once per cycle (the authors' code)
+    # TD3's remedies for an actor that climbs the critic's over-estimates (not in the paper
+    # or the authors' code): two critics with the smaller one's value as the target
+    # (clipped double Q; the actor climbs the first), and Gaussian noise of this std,
+    # clipped at 2.5 std, on the target action (target policy smoothing; TD3: 0.2).
+    twin_q: bool = False
+    target_noise: float = 0.0
     batch_size: int = 256
     expert_batch_size: int = 96
     random_eps: float = 0.3

@@ -115,10 +115,10 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted)."""
     cfg.validate()
     actor_mod = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
-    critic_mod = Critic(hidden=cfg.hidden, weight_init=cfg.net_init)
+    critic_mod = Critic(hidden=cfg.hidden, weight_init=cfg.net_init, n_heads=2 if cfg.twin_q else 1)
     nets = Nets(actor=lambda p, o, g: actor_mod.apply({"params": p}, o, g),
-                critic=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
-                norm_clip=cfg.norm_clip)
+                critic_heads=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
+                norm_clip=cfg.norm_clip, target_noise=cfg.target_noise)
     actor_tx = optax.adam(lr_schedule(cfg, env, cfg.actor_lr))
     critic_tx = optax.adam(lr_schedule(cfg, env, cfg.critic_lr))
     disc_mod = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
@@ -202,6 +202,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     # ---------------------------------------------------------------- one update
     def update(learner: Learner, key):
         ka, ke = jax.random.split(key)
+        kt = jax.random.fold_in(key, 1)  # target smoothing only: the other draws stay as they were
         info = {}
         batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
         expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc or expert_replay else None
@@ -213,7 +214,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             reward, done = reward_fn(learner, batch)
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
-                batch, reward, done, gamma, clip_lo, clip_hi)
+                batch, reward, done, gamma, clip_lo, clip_hi, kt)
             upd, critic_opt = critic_tx.update(grads, critic_opt, critic)
             critic = optax.apply_updates(critic, upd)
             info.update(cinfo, reward_mean=jnp.mean(reward))
