@@ -60,8 +60,18 @@ SCHEDULES: dict[str, dict] = {
 # Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
 # 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
 _FETCH_PAPER = dict(updates_per_cycle=40, disc_updates_per_cycle=20)
+# Pick & Place also takes the rest of the authors' Fetch settings (README, "Session 12"): discount
+# 0.99, expert goals relabeled with p 0.8, expert transitions in the Q batch (their
+# `sample_expert`, for every method that has demos), episodes kept to T and only their first 50
+# steps sampled (gym's TimeLimit in their rollouts), and a discriminator without a gradient
+# penalty: REFERENCE.md's unit-gradient penalty (weight 10; the paper names none) caps the logit
+# gap between inputs a few centimetres apart at a few tenths on Fetch, and goalGAIL stayed at the
+# start-state level under it in every variant tried (sessions 9-14), while without it it follows
+# the authors' curve (README, "Session 14").  `--gp-weight 10` restores it.
+_PNP_PAPER = dict(_FETCH_PAPER, gamma=0.99, expert_relabel_p=0.8, expert_replay=True, full_episodes=True,
+                  sample_window=50, gp_weight=0.0)
 SCHEDULE_ENV: dict[str, dict[str, dict]] = {
-    "paper": {"fetch_pick_and_place": _FETCH_PAPER, "fetch_stack_two": _FETCH_PAPER},
+    "paper": {"fetch_pick_and_place": _PNP_PAPER, "fetch_stack_two": _FETCH_PAPER},
 }
 
 

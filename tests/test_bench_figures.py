@@ -149,6 +149,11 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     # the paper preset follows the authors' per-task update counts (Fetch: 40 + 20 per cycle) and stays "paper"
     fetch = _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place"]))
     assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.schedule) == (40, 20, "paper")
+    # ... and on Pick & Place the authors' other Fetch settings, with D unpenalised (README, "Session 14")
+    assert (fetch.gamma, fetch.expert_relabel_p, fetch.expert_replay, fetch.full_episodes, fetch.sample_window,
+            fetch.gp_weight) == (0.99, 0.8, True, True, 50, 0.0)
+    assert _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place",
+                                                    "--gp-weight", "10"])).schedule == "custom"
     assert (paper.updates_per_cycle, paper.disc_updates_per_cycle) == (200, 100)
     assert figures.base_config("fetch_stack_two", False, None, None, "paper").updates_per_cycle == 40
     # --gamma overrides the task's discount; 1 (no discount: unbounded returns) is refused
