@@ -184,7 +184,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--disc-init", choices=NET_INITS, default=None,
                    help=f"discriminator weight init: lecun (flax's default), orthogonal (gain 1, the authors' D), glorot "
                         f"(default {d.disc_init})")
-    t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight})")
+    t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight}; the paper schedule uses 0 on Pick & Place)")
     t.add_argument("--disc-norm", action=argparse.BooleanOptionalAction, default=None,
                    help="feed the discriminator normalised states and goals (the authors' saw raw inputs)")
     t.add_argument("--demo-eps", type=_prob, default=None, help="built-in demos from a sub-optimal expert: probability of a uniform random action")
