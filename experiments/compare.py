@@ -118,6 +118,38 @@ def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list
 SECOND_METRICS = ("goal_coverage", "coverage_50")  # block pusher; pick and place (always columns)
 
 
+def _seed_coverages(row: dict) -> list[float]:
+    seeds = sorted((int(k[len("coverage_seed"):]), v) for k, v in row.items() if k.startswith("coverage_seed"))
+    return [v for _, v in seeds]
+
+
+def pool_runs(a: list[dict], b: list[dict]) -> list[dict]:
+    """Rows of two runs of one variant (seeds run separately) as one run with both runs' seeds.
+
+    Per-seed coverages are renumbered after ``a``'s; other metrics become the mean of the two runs
+    weighted by their seed counts (absent where either run lacks them).  Kept to the shorter run;
+    the runs must have evaluated at the same env steps."""
+    out = []
+    for ra, rb in zip(a, b):
+        if ra["env_steps"] != rb["env_steps"]:
+            raise ValueError(f"it evaluated at {rb['env_steps']} env steps where the first run of this label "
+                             f"evaluated at {ra['env_steps']}; only runs on the same schedule pool")
+        sa, sb = _seed_coverages(ra), _seed_coverages(rb)
+        na, nb = len(sa), len(sb)
+        r = {k: v for k, v in ra.items() if not k.startswith("coverage_seed")}
+        for k, v in ra.items():
+            if k.startswith("coverage_seed") or k in ("iteration", "env_steps", "updates", "wall_time"):
+                continue
+            if isinstance(v, (int, float)) and isinstance(rb.get(k), (int, float)):
+                r[k] = (v * na + rb[k] * nb) / (na + nb)
+            else:
+                r.pop(k)
+        r["wall_time"] = max(ra["wall_time"], rb["wall_time"])
+        r.update({f"coverage_seed{i}": v for i, v in enumerate(sa + sb)})
+        out.append(r)
+    return out
+
+
 def second_metrics(results: dict[str, list[dict]]) -> list[str]:
     """The columns: SECOND_METRICS, then any other ``coverage_<steps>`` a run logged."""
     seen = {k for rows in results.values() for r in rows for k in r if re.fullmatch(r"coverage_\d+", k)}
@@ -189,7 +221,7 @@ def main(argv=None):
     p.add_argument("--out", required=True)
     p.add_argument("--from-run", action="append", default=[], metavar="LABEL=DIR",
                    help="plot an existing run directory instead of training (repeatable; the task is read from "
-                        "its config.json)")
+                        "its config.json; runs given the same LABEL are pooled as seeds of one curve)")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--total-steps", type=int, default=600_000)
     p.add_argument("--env", default="four_rooms", help="task every variant trains on (default four_rooms)")
@@ -216,7 +248,13 @@ def main(argv=None):
                 envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
             except (OSError, ValueError, KeyError):
                 p.error(f"--from-run {spec!r}: {d}/config.json is missing or unreadable")
-            results[label] = rows
+            if label in results:  # seeds trained as separate runs: pool them under one label
+                try:
+                    results[label] = pool_runs(results[label], rows)
+                except ValueError as e:
+                    p.error(f"--from-run {spec!r}: {e}")
+            else:
+                results[label] = rows
         if len(envs) != 1:
             p.error(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
         env = envs.pop()

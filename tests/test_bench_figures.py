@@ -225,6 +225,21 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
     assert "expected LABEL=DIR" in capsys.readouterr().err
+    # a second seed run separately, under the same label: pooled into one two-seed curve
+    run2 = tmp_path / "run2"
+    run2.mkdir()
+    (run2 / "config.json").write_text(json.dumps({"env": "fetch_pick_and_place"}))
+    rows2 = [dict(r, coverage=0.5, coverage_seed0=0.5, goal_coverage=0.4) for r in rows[:2]]
+    (run2 / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows2))
+    compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"])
+    lines = (out / "curves.csv").read_text().splitlines()
+    assert len(lines) == 3  # kept to the shorter run
+    assert lines[2].startswith("goalgail,2,50000,20000,20.0,0.4000,0.1000,0.3000 0.5000,0.2750,")  # goal_coverage (0.15 + 0.4) / 2
+    rows2[1]["env_steps"] = 60_000
+    (run2 / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows2))
+    with pytest.raises(SystemExit):
+        compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"])
+    assert "60000 env steps where the first run of this label evaluated at 50000" in capsys.readouterr().err
 
 
 def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path, capsys, monkeypatch):
