@@ -14,6 +14,7 @@ seeds and ``vmap`` work unchanged.  Under ``vmap`` the callback receives the who
 from __future__ import annotations
 
 import os
+import threading
 from math import prod
 
 import jax
@@ -23,6 +24,7 @@ import mujoco.rollout
 import numpy as np
 
 BACKENDS = ("mjx", "mujoco")
+_C_STEP_LOCK = threading.Lock()
 
 
 def default_backend() -> str:
@@ -80,6 +82,12 @@ class Physics:
         return buf
 
     def _c_step(self, qpos, qvel, ctrl):
+        # A run whose seeds are split over several devices calls this from one thread per
+        # device; the buffers and MjData below are shared, so one batch at a time.
+        with _C_STEP_LOCK:
+            return self._c_step_locked(qpos, qvel, ctrl)
+
+    def _c_step_locked(self, qpos, qvel, ctrl):
         qpos, qvel, ctrl = np.asarray(qpos), np.asarray(qvel), np.asarray(ctrl)
         lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
         b = prod(lead)

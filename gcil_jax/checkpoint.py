@@ -37,4 +37,7 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None) 
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
     out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                     meta=ocp.args.JsonRestore()))
-    return serialization.from_state_dict(template, out["state"]), dict(out["meta"])
+    restored = serialization.from_state_dict(template, out["state"])
+    # on the template's devices (a run's seeds may be split over several)
+    restored = jax.tree.map(lambda t, x: jax.device_put(x, t.sharding), template, restored)
+    return restored, dict(out["meta"])

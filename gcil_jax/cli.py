@@ -91,6 +91,9 @@ def parser() -> argparse.ArgumentParser:
                         f"bc_her: DDPG+HER plus an annealed BC loss (default {d.algo})")
     t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program (default 1)")
     t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
+    t.add_argument("--devices", type=int, default=None,
+                   help="devices the seeds are split over (on a CPU one device per core); 0: as many as divide "
+                        "--seeds (default 0)")
     t.add_argument("--demos", default=None, metavar="FILE",
                    help="demonstration .npz (gcil-jax demos); default: --n-demos built-in expert demos generated on the fly")
     t.add_argument("--n-demos", type=_positive_int, default=None, help=f"number of built-in demos (default {d.n_demos})")

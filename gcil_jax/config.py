@@ -102,6 +102,10 @@ class Config:
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
+    # devices the seeds are split over (each runs its share of the vmapped seeds; one CPU
+    # device per core, see gcil_jax/__init__.py); 0: as many of this machine's devices as
+    # divide --seeds.  A resource setting: a seed's result does not depend on it.
+    devices: int = 0
     total_steps: int = 2_400_000  # env steps (gradient updates for algo=bc)
     # schedule
     schedule: str = "tuned"
@@ -255,6 +259,8 @@ class Config:
             raise ValueError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
         if self.schedule not in SCHEDULES and self.schedule != "custom":
             raise ValueError(f"unknown schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}")
+        if self.devices < 0:
+            raise ValueError(f"devices must be >= 0 (0: automatic), got {self.devices}")
         for name in ("seeds", "n_envs", "updates_per_cycle", "cycles_per_chunk", "chunks_per_iter",
                      "batch_size", "expert_batch_size", "n_demos", "total_steps"):
             if getattr(self, name) < 1:

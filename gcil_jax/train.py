@@ -16,8 +16,10 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from envs.base import GoalEnv
 from gcil_jax import buffer as rb
@@ -49,7 +51,7 @@ class Learner:
 
 
 class TrainFns(NamedTuple):
-    init: Callable[[jax.Array], Learner]  # seeds (S,) int -> Learner with leading axis S
+    init: Callable[[jax.Array], Learner]  # seeds (S,) int -> Learner with leading axis S (split over devices)
     chunk: Callable[[Learner], tuple[Learner, dict]]
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
     evaluate_goals: Callable[[Learner], jax.Array]  # -> (S, n_eval) reached?
@@ -109,6 +111,32 @@ def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> No
         goal = norm.goal.update(jnp.concatenate([eps.ag, eps.goal[:, None]], 1),
                                 jnp.concatenate([valid, valid[:, :1]], 1))
     return Normalizer(obs=norm.obs.update(eps.obs, valid), goal=goal)
+
+
+def seed_devices(cfg: Config) -> list:
+    """The local devices ``cfg.seeds`` are split over: ``cfg.devices`` of them, or with 0 the
+    most of this machine's devices that divide the seed count evenly."""
+    devs = jax.local_devices()
+    if cfg.devices > len(devs):
+        raise ValueError(f"--devices {cfg.devices}: this machine has {len(devs)} {devs[0].platform} device"
+                         f"{'s' if len(devs) > 1 else ''}")
+    if cfg.devices and cfg.seeds % cfg.devices:
+        raise ValueError(f"--devices {cfg.devices} does not divide --seeds {cfg.seeds}")
+    n = cfg.devices or max(d for d in range(1, min(len(devs), cfg.seeds) + 1) if cfg.seeds % d == 0)
+    return devs[:n]
+
+
+def over_seeds(f: Callable, devices: list) -> Callable:
+    """``f`` (vmapped over the leading seed axis of every argument and output) run with the
+    seeds split evenly over ``devices``: each device runs ``f`` on its own share (its host
+    callbacks too), with no communication between them."""
+    if len(devices) == 1:
+        return f
+    mesh = Mesh(np.array(devices), ("seed",))
+    spec = PartitionSpec("seed")
+    # no collectives: each shard is a whole single-device program, so skip the replication checks
+    # (they reject scans whose carry starts as a constant, like the rollouts' step counters)
+    return jax.shard_map(f, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
 
 
 def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns:
@@ -351,12 +379,13 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return td_target(learner.target_actor, learner.target_critic, nets, learner.norm, batch,
                          reward, done, gamma, clip_lo, clip_hi)
 
+    devices = seed_devices(cfg)
     return TrainFns(
-        init=jax.jit(jax.vmap(init_one)),
-        chunk=jax.jit(chunk, donate_argnums=0),
-        evaluate=jax.jit(evaluate),
-        evaluate_metrics=jax.jit(evaluate_metrics),
-        evaluate_goals=jax.jit(evaluate_goals),
+        init=jax.jit(over_seeds(jax.vmap(init_one), devices)),
+        chunk=jax.jit(over_seeds(chunk, devices), donate_argnums=0),
+        evaluate=jax.jit(over_seeds(evaluate, devices)),
+        evaluate_metrics=jax.jit(over_seeds(evaluate_metrics, devices)),
+        evaluate_goals=jax.jit(over_seeds(evaluate_goals, devices)),
         disc_logit=jax.jit(disc_logit),
         policy=jax.jit(act),
         nets=nets,

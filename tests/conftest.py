@@ -2,6 +2,7 @@ import dataclasses
 import os
 import tempfile
 
+os.environ.setdefault("JAX_NUM_CPU_DEVICES", "2")  # the split-seed tests need two CPU devices, even on one core
 import gcil_jax  # noqa: F401  (sets XLA_FLAGS before jax is imported)
 import jax
 import pytest

@@ -1,4 +1,5 @@
 """The fused chunk: compiles once, seeds are independent, resume equals an uninterrupted run."""
+import dataclasses
 import json
 import os
 import signal
@@ -46,6 +47,27 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos):
     for a, b in zip(jax.tree.leaves(Lm), jax.tree.leaves(Ls)):
         np.testing.assert_allclose(np.asarray(a[2]), np.asarray(b[0]), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(np.asarray(multi.evaluate(Lm))[2], np.asarray(single.evaluate(Ls))[0])
+
+
+def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
+    cfg = tiny(algo="goalgail", seeds=2)
+    split, whole = tr.make_train(cfg, env, demos), tr.make_train(dataclasses.replace(cfg, devices=1), env, demos)
+    assert len(tr.seed_devices(cfg)) == 2 and len(jax.devices()) >= 2
+    Ls, Lw = split.init(jnp.arange(2)), whole.init(jnp.arange(2))
+    assert Ls.env_steps.sharding.device_set == set(jax.devices()[:2])
+    for _ in range(2):
+        Ls, info_s = split.chunk(Ls)
+        Lw, info_w = whole.chunk(Lw)
+    for a, b in zip(jax.tree.leaves(Ls), jax.tree.leaves(Lw)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(split.evaluate(Ls)), np.asarray(whole.evaluate(Lw)))
+    assert not np.allclose(np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][0]),
+                           np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][1]))  # still two seeds
+    with pytest.raises(ValueError, match="does not divide"):
+        tr.seed_devices(dataclasses.replace(cfg, seeds=3, devices=2))
+    with pytest.raises(ValueError, match="this machine has"):
+        tr.seed_devices(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1))
+    assert len(tr.seed_devices(dataclasses.replace(cfg, seeds=3))) == 1  # 2 does not divide 3
 
 
 def _strip(rows):
