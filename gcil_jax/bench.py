@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from gcil_jax.config import Config, make_env, with_schedule
 from gcil_jax.demos import generate
-from gcil_jax.train import make_train
+from gcil_jax.train import make_train, seed_devices
 
 
 def _flops(fn, *args) -> float:
@@ -102,7 +102,7 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
     upd = cfg.cycles_per_chunk * cfg.updates_per_cycle * cfg.seeds
     steps = cfg.cycles_per_chunk * (cfg.n_envs * env.horizon if cfg.uses_env else 0) * cfg.seeds
     disc = cfg.cycles_per_chunk * cfg.disc_updates_per_cycle * cfg.seeds if cfg.uses_disc else 0
-    row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "n_envs": cfg.n_envs,
+    row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "devices": len(seed_devices(cfg)), "n_envs": cfg.n_envs,
            "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
            "hidden": "x".join(map(str, cfg.hidden)),
            "updates_per_cycle": cfg.updates_per_cycle,
@@ -111,7 +111,7 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
            "updates_per_s": round(upd / dt, 1), "disc_updates_per_s": round(disc / dt, 1),
            "env_steps_per_s": round(steps / dt, 1)}
     if flops:
-        peak = matmul_peak(cfg.batch_size, max(cfg.hidden))
+        peak = matmul_peak(cfg.batch_size, max(cfg.hidden)) * row["devices"]  # one device's rate, per device used
         row.update(gflop_per_chunk=round(fl / 1e9, 3), gflops=round(fl / dt / 1e9, 2),
                    peak_gflops=round(peak / 1e9, 2), peak_frac=round(fl / dt / peak, 3))
     # device memory of the compiled chunk: arguments (learner, replay) + outputs + scratch,
@@ -126,7 +126,7 @@ def run_bench(cfg: Config, seeds: list[int], repeats: int = 3, flops: bool = Tru
     return [bench_one(dataclasses.replace(cfg, seeds=s), repeats, flops) for s in seeds]
 
 
-COLS = ["algo", "seeds", "n_envs", "batch", "hidden", "updates_per_cycle", "disc_updates_per_cycle", "compile_s",
+COLS = ["algo", "seeds", "devices", "n_envs", "batch", "hidden", "updates_per_cycle", "disc_updates_per_cycle", "compile_s",
         "updates_per_s", "disc_updates_per_s", "env_steps_per_s", "gflops", "peak_gflops", "peak_frac",
         "mem_mib", "rss_peak_mib"]
 
@@ -145,7 +145,7 @@ def machine() -> str:
 
 
 def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str | None, repeats: int,
-         cycles: int, scale_envs: list[int] | None = None, flops: bool = True) -> dict:
+         cycles: int, scale_envs: list[int] | None = None, flops: bool = True, devices: int = 0) -> dict:
     """The chunk table (each method x seed count), then the scaling curve over parallel envs
     (first method, one seed, one cycle per chunk). ``out``: JSON path; a Markdown twin is
     written next to it."""
@@ -155,7 +155,7 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
     rows = []
     for algo in algos:
         cfg = with_schedule(Config(env=env, algo=algo), schedule)
-        cfg = dataclasses.replace(cfg, cycles_per_chunk=cycles).validate()
+        cfg = dataclasses.replace(cfg, cycles_per_chunk=cycles, devices=devices).validate()
         rows += run_bench(cfg, seeds, repeats, flops)
         print(markdown(rows[-len(seeds):]), flush=True)
     scaling = []

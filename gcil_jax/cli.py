@@ -228,6 +228,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
                    help="parallel-env counts for the scaling curve of the first method; '' to skip (default 1,4,16,64,256,1024,4096)")
+    b.add_argument("--devices", type=int, default=0,
+                   help="devices each seed count is split over, as train --devices (default 0: as many as divide it)")
     b.add_argument("--no-flops", action="store_true", help="skip the FLOP count and the matmul-peak measurement")
     b.add_argument("--out", default=None, help="also write the rows to this JSON file and a Markdown table next to it")
     b.add_argument("--env-steps", action="store_true",
@@ -367,7 +369,7 @@ def cmd_bench(a) -> int:
         raise ValueError(f"unknown algo {bad[0]!r}; choose from {', '.join(ALGOS)}")
     scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
     bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles, scale,
-               flops=not a.no_flops)
+               flops=not a.no_flops, devices=a.devices)
     return 0
 
 

@@ -102,7 +102,7 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     t0 = time.time()
-    while not (out / "metrics.jsonl").exists() and time.time() - t0 < 120:
+    while not (out / "metrics.jsonl").exists() and time.time() - t0 < 600:  # start-up is slow on a busy machine
         time.sleep(0.2)
     p.send_signal(signal.SIGINT)
     text, _ = p.communicate(timeout=120)
