@@ -100,7 +100,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--total-steps", type=_positive_int, default=None,
                    help=f"training budget in env steps, rounded up to whole iterations; gradient updates for --algo bc (default {d.total_steps})")
     t.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
-    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps are taken from DIR/config.json)")
+    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps and --devices are taken from DIR/config.json)")
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
                         "updates per cycle (40 + 20 on Fetch), 250 cycles = 75k Four Rooms steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
@@ -298,6 +298,8 @@ def cmd_train(a) -> int:
                 print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
                       f"the schedule for {a.total_steps:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
             cfg = dataclasses.replace(cfg, total_steps=a.total_steps)
+        if a.devices is not None:  # a resource setting: the run may continue on another machine
+            cfg = dataclasses.replace(cfg, devices=a.devices)
         out = a.resume
     else:
         cfg = _train_config(a)

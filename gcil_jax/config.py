@@ -104,7 +104,8 @@ class Config:
     seeds: int = 1
     # devices the seeds are split over (each runs its share of the vmapped seeds; one CPU
     # device per core, see gcil_jax/__init__.py); 0: as many of this machine's devices as
-    # divide --seeds.  A resource setting: a seed's result does not depend on it.
+    # divide --seeds.  A resource setting: a seed's numbers match the unsplit run's up to float
+    # rounding, and --resume may change it.
     devices: int = 0
     total_steps: int = 2_400_000  # env steps (gradient updates for algo=bc)
     # schedule

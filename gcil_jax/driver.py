@@ -96,6 +96,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     "stopped"; the iteration's checkpoint is written first).
     """
     cfg.validate()
+    train_lib.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
     os.makedirs(out, exist_ok=True)
     cfg_path = os.path.join(out, "config.json")
     if resume:

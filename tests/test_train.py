@@ -86,6 +86,19 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
         assert len(f.readlines()) == 2
     for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(resumed.learner)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the split run's checkpoint continues on one device (as on another machine), up to float rounding
+    assert len(tr.seed_devices(cfg)) == 2
+    run(cfg, str(tmp_path / "moved"), max_iters=1, progress=False, plot=False, log=lambda s: None)
+    moved = run(dataclasses.replace(cfg, devices=1), str(tmp_path / "moved"), resume=True, progress=False,
+                plot=False, log=lambda s: None)
+    assert moved.learner.env_steps.sharding.device_set == {jax.devices()[0]}
+    saved = (tmp_path / "moved" / "config.json").read_text()
+    with pytest.raises(ValueError, match="this machine has"):
+        run(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1), str(tmp_path / "moved"), resume=True,
+            progress=False, plot=False, log=lambda s: None)
+    assert (tmp_path / "moved" / "config.json").read_text() == saved  # left as it was
+    for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(moved.learner)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
     # a non-finite loss stops the run and keeps the last good checkpoint
     bad = tiny(algo="her", seeds=2, critic_lr=1e30, total_steps=3 * 2 * 2 * 2 * 300)
     with pytest.raises(TrainingError, match="non-finite"):
