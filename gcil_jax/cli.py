@@ -89,7 +89,7 @@ def parser() -> argparse.ArgumentParser:
                    help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
                         "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
                         f"bc_her: DDPG+HER plus an annealed BC loss (default {d.algo})")
-    t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program (default 1)")
+    t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program, split over --devices (default 1)")
     t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
     t.add_argument("--devices", type=int, default=None,
                    help="devices the seeds are split over (on a CPU one device per core); 0: as many as divide "
