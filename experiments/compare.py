@@ -175,7 +175,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
                     "coverage_per_seed", *(f"{name}_mean" for name in second_metrics(results))])
         for label, rows in results.items():
             for r in rows:
-                cov = [v for k, v in r.items() if k.startswith("coverage_seed")]
+                cov = _seed_coverages(r)
                 w.writerow([label, r["iteration"], r["env_steps"], r["updates"], r["wall_time"],
                             f"{np.mean(cov):.4f}", f"{np.std(cov):.4f}", " ".join(f"{c:.4f}" for c in cov),
                             *("" if r.get(name) is None else f"{r[name]:.4f}" for name in second_metrics(results))])
@@ -185,7 +185,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     for i, (label, rows) in enumerate(results.items()):
         c = colors[i % len(colors)]
         x = np.array([r["env_steps"] or r["updates"] for r in rows])
-        cov = np.array([[v for k, v in r.items() if k.startswith("coverage_seed")] for r in rows])
+        cov = np.array([_seed_coverages(r) for r in rows])
         m, s = cov.mean(1), cov.std(1)
         ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})")
         ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
