@@ -34,10 +34,10 @@ SCHEDULES: dict[str, dict] = {
     "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
                   chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
                   critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0,
-                  # the authors' initialisers and goal normaliser (README, "Session 6": 3 seeds,
+                  # the authors' initialisers and goal normaliser (docs/HISTORY.md, "Session 6": 3 seeds,
                   # 0.56 coverage at 150k env steps against 0.33 with flax's lecun init)
                   net_init="glorot", disc_init="orthogonal", goal_norm="auto",
-                  # the authors' logged reward, w_task = 0 (README, "Session 7": 3 seeds, 0.59 / 0.67
+                  # the authors' logged reward, w_task = 0 (docs/HISTORY.md, "Session 7": 3 seeds, 0.59 / 0.67
                   # at 75k / 150k env steps against 0.30 / 0.56 with Algorithm 1's mix)
                   reward_mix="original"),
     # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
@@ -60,14 +60,14 @@ SCHEDULES: dict[str, dict] = {
 # Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
 # 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
 _FETCH_PAPER = dict(updates_per_cycle=40, disc_updates_per_cycle=20)
-# Pick & Place also takes the rest of the authors' Fetch settings (README, "Session 12"): discount
+# Pick & Place also takes the rest of the authors' Fetch settings (docs/HISTORY.md, "Session 12"): discount
 # 0.99, expert goals relabeled with p 0.8, expert transitions in the Q batch (their
 # `sample_expert`, for every method that has demos), episodes kept to T and only their first 50
 # steps sampled (gym's TimeLimit in their rollouts), and a discriminator without a gradient
 # penalty: REFERENCE.md's unit-gradient penalty (weight 10; the paper names none) caps the logit
 # gap between inputs a few centimetres apart at a few tenths on Fetch, and goalGAIL stayed at the
 # start-state level under it in every variant tried (sessions 9-14), while without it it follows
-# the authors' curve (README, "Session 14").  `--gp-weight 10` restores it.
+# the authors' curve (docs/HISTORY.md, "Session 14").  `--gp-weight 10` restores it.
 _PNP_PAPER = dict(_FETCH_PAPER, gamma=0.99, expert_relabel_p=0.8, expert_replay=True, full_episodes=True,
                   sample_window=50, gp_weight=0.0)
 SCHEDULE_ENV: dict[str, dict[str, dict]] = {

@@ -149,7 +149,7 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     # the paper preset follows the authors' per-task update counts (Fetch: 40 + 20 per cycle) and stays "paper"
     fetch = _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place"]))
     assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.schedule) == (40, 20, "paper")
-    # ... and on Pick & Place the authors' other Fetch settings, with D unpenalised (README, "Session 14")
+    # ... and on Pick & Place the authors' other Fetch settings, with D unpenalised (docs/HISTORY.md, "Session 14")
     assert (fetch.gamma, fetch.expert_relabel_p, fetch.expert_replay, fetch.full_episodes, fetch.sample_window,
             fetch.gp_weight) == (0.99, 0.8, True, True, 50, 0.0)
     assert _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place",
