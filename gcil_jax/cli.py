@@ -249,7 +249,7 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir", metavar="RUN_DIR")
     pl.add_argument("--goal", type=_point, default=None, help="goal x,y for the discriminator map (default: a far corner)")
     pl.add_argument("--seed-index", type=int, default=0, help="which seed of the run to draw (default 0)")
-    pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/<what>.png)")
+    pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/coverage_map.png, disc_map.png or coverage.png)")
     return p
 
 

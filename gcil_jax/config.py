@@ -60,7 +60,7 @@ SCHEDULES: dict[str, dict] = {
 # Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
 # 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
 _FETCH_PAPER = dict(updates_per_cycle=40, disc_updates_per_cycle=20)
-# Pick & Place also takes the rest of the authors' Fetch settings (docs/HISTORY.md, "Session 12"): discount
+# Pick & Place also takes the rest of the authors' Fetch settings (docs/HISTORY.md, "Session 12: the authors' 50-step window on Pick & Place"): discount
 # 0.99, expert goals relabeled with p 0.8, expert transitions in the Q batch (their
 # `sample_expert`, for every method that has demos), episodes kept to T and only their first 50
 # steps sampled (gym's TimeLimit in their rollouts), and a discriminator without a gradient
