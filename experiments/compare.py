@@ -107,7 +107,7 @@ def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list
     results = {}
     for label, cfg in variants:
         t0 = time.perf_counter()
-        res = run(cfg, os.path.join(out, "runs", label), progress=False, plot=True, log=lambda s: None)
+        res = run(cfg, os.path.join(out, "runs", label), progress=False, plot=True, log=lambda s: None, overwrite=True)
         print(f"{label}: {time.perf_counter() - t0:.0f} s, final coverage {res.rows[-1]['coverage']:.3f}", flush=True)
         results[label] = res.rows
     return results

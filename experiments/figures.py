@@ -132,7 +132,7 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
         return rows
     resume = same and os.path.isdir(os.path.join(run_dir, "checkpoints")) and \
         latest_step(manager(os.path.join(run_dir, "checkpoints"))) is not None
-    res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None)
+    res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None, overwrite=True)
     if res.status != "done":
         raise KeyboardInterrupt(f"{run_dir} interrupted")
     return res.rows

@@ -100,6 +100,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--total-steps", type=_positive_int, default=None,
                    help=f"training budget in env steps, rounded up to whole iterations; gradient updates for --algo bc (default {d.total_steps})")
     t.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
+    t.add_argument("--overwrite", action="store_true",
+                   help="start afresh in an --out that holds another run, deleting its checkpoints and metrics "
+                        "(without it such an --out is refused)")
     t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps and --devices are taken from DIR/config.json)")
     t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
@@ -305,7 +308,8 @@ def cmd_train(a) -> int:
         cfg = _train_config(a)
         out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
     print(f"run directory: {out}")
-    res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress)
+    res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress,
+              overwrite=a.overwrite)
     if res.rows and not a.no_progress:  # with --no-progress the driver printed a line per evaluation
         last = res.rows[-1]
         print(f"iteration {last['iteration']}: {last['env_steps']:,} env steps, {last['updates']:,} updates, "

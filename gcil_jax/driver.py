@@ -16,6 +16,7 @@ import dataclasses
 import functools
 import json
 import os
+import shutil
 import signal
 import time
 from typing import Callable
@@ -87,27 +88,36 @@ def _write_rows(out: str, rows: list[dict]) -> None:
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
         tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = functools.partial(print, flush=True),
-        plot: bool = True, stop_when: Callable[[dict], bool] | None = None) -> RunResult:
+        plot: bool = True, stop_when: Callable[[dict], bool] | None = None, overwrite: bool = False) -> RunResult:
     """Train ``cfg`` into run directory ``out`` (continuing it when ``resume``).
 
     ``max_iters`` stops after that many iterations *in total* (for tests and demos of
     resume); the run can be continued later with ``resume=True``.  ``stop_when(row)``, called
     after each iteration's metrics row, stops the run early when it returns True (status
-    "stopped"; the iteration's checkpoint is written first).
+    "stopped"; the iteration's checkpoint is written first).  A fresh run into a directory that
+    holds another run's checkpoints is refused unless ``overwrite``, which deletes them first
+    (else the new run's saves would collide with the old steps and a later resume could load
+    the old run).
     """
     cfg.validate()
     train_lib.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
     os.makedirs(out, exist_ok=True)
     cfg_path = os.path.join(out, "config.json")
+    ckpt_dir = os.path.join(out, "checkpoints")
     if resume:
         if not os.path.exists(cfg_path):
             raise TrainingError(f"cannot resume: {out!r} has no config.json")
+    elif os.path.isdir(ckpt_dir) and os.listdir(ckpt_dir):
+        if not overwrite:
+            raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
+                                "replace it with --overwrite, or give another --out")
+        shutil.rmtree(ckpt_dir)
     with open(cfg_path, "w") as f:
         f.write(cfg.to_json())
     env, demos, fns = build(cfg)
     full_iters = train_lib.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
-    mgr = ckpt.manager(os.path.join(out, "checkpoints"))
+    mgr = ckpt.manager(ckpt_dir)
 
     learner = fns.init(_seed_ids(cfg))
     meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}

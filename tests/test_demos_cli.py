@@ -137,6 +137,18 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     last = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
     assert res["env_steps"] == 2400 and abs(res["coverage"] - last["coverage"]) < 1e-6
+    # the same --out again: refused in one line, the run left as it was; --overwrite starts afresh
+    args = ["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
+            "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",
+            "--n-demos", "3", "--out", str(out), "--no-progress", "--buffer-episodes", "8"]
+    cfg_text = (out / "config.json").read_text()
+    assert main(args + ["--total-steps", "1200"]) == 1
+    err = capsys.readouterr().err
+    assert "already holds a run" in err and "--overwrite" in err and "Traceback" not in err
+    assert (out / "config.json").read_text() == cfg_text
+    assert main(args + ["--total-steps", "1200", "--overwrite"]) == 0
+    rows = (out / "metrics.jsonl").read_text().splitlines()
+    assert len(rows) == 1 and json.loads(rows[0])["env_steps"] == 1200
 
 
 def test_cli_suboptimal_demos_and_plots(tmp_path, capsys):

@@ -103,7 +103,19 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     bad = tiny(algo="her", seeds=2, critic_lr=1e30, total_steps=3 * 2 * 2 * 2 * 300)
     with pytest.raises(TrainingError, match="non-finite"):
         run(bad, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
-    assert sorted(os.listdir(tmp_path / "part" / "checkpoints"))[-1] == "4"  # iteration 2 x 2 chunks
+    assert max(int(n) for n in os.listdir(tmp_path / "part" / "checkpoints") if n.isdigit()) == 4  # iteration 2 x 2 chunks
+    # a fresh run into a directory holding another run is refused (nothing touched) unless overwrite
+    saved = (tmp_path / "full" / "config.json").read_text()
+    with pytest.raises(TrainingError, match="already holds a run"):
+        run(dataclasses.replace(cfg, seed=5), str(tmp_path / "full"), progress=False, plot=False, log=lambda s: None)
+    assert (tmp_path / "full" / "config.json").read_text() == saved
+    again = run(dataclasses.replace(cfg, seed=5), str(tmp_path / "full"), max_iters=1, overwrite=True,
+                progress=False, plot=False, log=lambda s: None)
+    assert again.status == "stopped" and len(again.rows) == 1
+    assert sorted(n for n in os.listdir(tmp_path / "full" / "checkpoints") if n.isdigit()) == ["2"]  # old 4 gone
+    with open(tmp_path / "full" / "metrics.jsonl") as f:
+        assert len(f.readlines()) == 1
+    assert json.loads((tmp_path / "full" / "config.json").read_text())["seed"] == 5
 
 
 def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
