@@ -58,6 +58,36 @@ def test_validation_errors(good, tmp_path, env, changes, match):
         dm.load(bad, env)
 
 
+def test_non_finite_values_are_checked_up_to_each_demo_length(good, tmp_path, env):
+    """NaN inside a demo (states to step L, actions to L-1, goals) is refused; in the padding it loads."""
+    with np.load(good) as z:
+        states, actions, goals, lengths = z["states"], z["actions"], z["goals"], z["lengths"]
+    i = int(np.argmin(lengths))
+    L = int(lengths[i])
+    assert L + 1 < states.shape[1]  # the shortest demo has padding after it
+
+    def with_nan(arr, t):
+        out = arr.copy()
+        out[i, t] = np.nan
+        return out
+
+    for key, arr, t, ok in (("states", states, L, False), ("states", states, L + 1, True),
+                            ("actions", actions, L - 1, False), ("actions", actions, L, True)):
+        path = _rewrite(good, tmp_path / f"{key}{t}.npz", **{key: with_nan(arr, t)})
+        if ok:
+            eps, _ = dm.load(path, env)
+            assert int(eps.length[i]) == L
+        else:
+            with pytest.raises(dm.DemoFileError, match=f"{key!r} contains NaN"):
+                dm.load(path, env)
+    bad_goals = goals.copy()
+    bad_goals[i, 0] = np.inf
+    with pytest.raises(dm.DemoFileError, match="'goals' contains NaN or inf"):
+        dm.load(_rewrite(good, tmp_path / "g.npz", goals=bad_goals), env)
+    with pytest.raises(dm.DemoFileError, match="must lie in"):
+        dm.load(_rewrite(good, tmp_path / "long.npz", lengths=np.full_like(lengths, states.shape[1])), env)
+
+
 def test_state_only_file_loads_when_actions_not_required(good, tmp_path, env):
     path = _rewrite(good, tmp_path / "so.npz", actions=None)
     eps, has_actions = dm.load(path, env, require_actions=False)
@@ -74,7 +104,7 @@ def test_unreadable_files(tmp_path, env):
     pickled = tmp_path / "obj.npz"
     with open(pickled, "wb") as f:
         np.savez(f, states=np.array([{"a": 1}], dtype=object), goals=np.zeros(2), lengths=np.ones(1, int), env="four_rooms")
-    with pytest.raises(dm.DemoFileError):
+    with pytest.raises(dm.DemoFileError, match="not a readable .npz"):
         dm.load(str(pickled), env)
 
 
