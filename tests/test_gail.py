@@ -115,6 +115,40 @@ def test_reward_uses_the_relabeled_goal(env, demos):
             assert float(fns_ex.reward(one, exact)[1].min()) == 1.0
 
 
+def _np_disc_logit(params, x):
+    """D(x) in plain NumPy from the flax parameters: tanh hidden layers, linear output."""
+    layers = params["MLP_0"]
+    names = sorted(layers, key=lambda n: int(n.split("_")[1]))
+    h = np.asarray(x, np.float64)
+    for i, n in enumerate(names):
+        h = h @ np.asarray(layers[n]["kernel"], np.float64) + np.asarray(layers[n]["bias"], np.float64)
+        if i < len(names) - 1:
+            h = np.tanh(h)
+    return h[..., 0]
+
+
+@pytest.mark.parametrize("mix, w_task", [("paper", 0.7), ("original", 0.0), ("capped", 1.0)])
+def test_reward_against_a_numpy_oracle(env, demos, mix, w_task):
+    """r = w_task * 1[goal == next achieved goal] + delta * anneal^k * log(sigmoid(D(s, s', g)) + 1e-8),
+    on demo transitions with a freshly initialised D (no chunk to compile)."""
+    cfg = tiny(algo="goalgail", reward_mix=mix, delta=0.3, delta_anneal=0.5, disc_input="ssg",
+               train_success="exact")
+    fns = make_train(cfg, env, demos)
+    one = jax.tree.map(lambda x: x[0], fns.init(jnp.arange(1)))
+    batch = rb.sample(one.expert, jax.random.PRNGKey(3), 128, 0.0)
+    hit = np.arange(128) % 2 == 0  # half the goals set to the next achieved goal: exact successes
+    batch = batch._replace(goal=jnp.where(hit[:, None], batch.next_ag, batch.goal + 3.0))
+    x = np.concatenate([np.asarray(batch.obs), np.asarray(batch.next_obs), np.asarray(batch.goal)], -1)
+    log_d = np.log(1.0 / (1.0 + np.exp(-_np_disc_logit(one.disc, x))) + 1e-8)
+    rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
+    for k in (0, 2):
+        at = one.replace(rollouts=jnp.asarray(k * rollouts_per_iter, jnp.int32))
+        r, done = fns.reward(at, batch)
+        np.testing.assert_array_equal(np.asarray(done), hit.astype(np.float32))
+        want = w_task * hit + 0.3 * 0.5 ** k * log_d
+        np.testing.assert_allclose(np.asarray(r), want, rtol=1e-4, atol=1e-5)
+
+
 def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos):
     so = _state_only_file(tmp_path, env, demos)
     ga = _state_only_file(tmp_path, env, demos, garbage_actions=1e6)
