@@ -34,3 +34,28 @@ def test_steps_like_the_task_and_rewards_vectorise(name):
     assert r.shape == (3,)
     np.testing.assert_array_equal(r, np.asarray(task.is_success(jnp.asarray(ag), jnp.asarray(goal)), np.float32))
     assert r[1] == 1.0 and r[2] == 0.0
+
+
+def test_terminates_at_the_goal_and_truncates_at_the_horizon():
+    """Four Rooms, against its geometry: the expert's episode ends (reward 1) on the first step
+    within SUCCESS_DIST of the goal, and standing still ends by truncation exactly at T."""
+    from envs.four_rooms import SUCCESS_DIST
+
+    env = make("four_rooms")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(env.task.act_dim, np.float32))
+    goal = np.asarray(env.task.eval_goals()[-1])
+    obs, _ = env.reset(seed=1, options={"goal": goal})
+    assert np.linalg.norm(obs["achieved_goal"] - goal) >= SUCCESS_DIST  # a goal away from the start
+    for t in range(1, env.task.horizon + 1):
+        a = np.asarray(env.task.expert_action(jnp.asarray(obs["observation"]), jnp.asarray(goal)), np.float32)
+        obs, r, term, trunc, info = env.step(a)
+        near = np.linalg.norm(obs["achieved_goal"] - goal) < SUCCESS_DIST
+        assert term == near and r == float(near) and info["is_success"] == near and not trunc
+        if term:
+            break
+    assert term, "the scripted expert reaches an evaluation goal within the horizon"
+    obs, _ = env.reset(seed=2, options={"goal": goal})
+    for t in range(1, env.task.horizon + 1):
+        obs, r, term, trunc, _ = env.step(np.zeros(env.task.act_dim, np.float32))
+        assert r == 0.0 and not term and trunc == (t == env.task.horizon)
