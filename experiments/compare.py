@@ -64,6 +64,8 @@ def _parse_value(field: dataclasses.Field, v: str):
     if "tuple" in t:
         return tuple(int(x) for x in v.split("/"))
     if "bool" in t:
+        if v.lower() not in ("1", "true", "yes", "0", "false", "no"):
+            raise ValueError(v)
         return v.lower() in ("1", "true", "yes")
     if "int" in t and "float" not in t:
         return int(v)

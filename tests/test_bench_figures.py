@@ -257,7 +257,8 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
     for argv, msg in ((["--env", "nowhere", "g:algo=her"], "unknown env"),
                       (["g:algo=her,gamma=2"], "variant 'g'"),
                       (["g:env=block_pusher"], "once for all variants"),
-                      (["g:gamma=abc"], "not a valid"), (["g:nofield=1"], "unknown config field")):
+                      (["g:gamma=abc"], "not a valid"), (["g:nofield=1"], "unknown config field"),
+                      (["g:expert_replay=ture"], "not a valid")):
         seen.clear()
         with pytest.raises(SystemExit):
             compare.main(["--out", str(tmp_path / "b")] + argv)
