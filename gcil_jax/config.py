@@ -296,6 +296,18 @@ class Config:
             raise ValueError("disc-updates-per-cycle must be >= 0 and disc-batch-size >= 1")
         if any(h < 1 for h in self.hidden) or any(h < 1 for h in self.disc_hidden):
             raise ValueError("hidden layer sizes must be >= 1")
+        for name in ("actor_lr", "critic_lr", "disc_lr", "norm_clip"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
+        for name in ("delta", "noise_eps", "target_noise", "action_l2", "bc_beta", "gp_weight", "demo_sigma",
+                     "eval_noise", "buffer_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        for name in ("demo_eps", "bc_anneal", "delta_anneal"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
+        if self.bc_anneal_every < 1:
+            raise ValueError(f"bc-anneal-every must be >= 1, got {self.bc_anneal_every}")
         return self
 
 

@@ -258,7 +258,8 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
                       (["g:algo=her,gamma=2"], "variant 'g'"),
                       (["g:env=block_pusher"], "once for all variants"),
                       (["g:gamma=abc"], "not a valid"), (["g:nofield=1"], "unknown config field"),
-                      (["g:expert_replay=ture"], "not a valid")):
+                      (["g:expert_replay=ture"], "not a valid"), (["g:delta=-1"], "delta must be >= 0"),
+                      (["g:demo_eps=2"], "demo-eps must be in [0, 1]"), (["g:disc_lr=0"], "disc-lr must be > 0")):
         seen.clear()
         with pytest.raises(SystemExit):
             compare.main(["--out", str(tmp_path / "b")] + argv)
