@@ -138,6 +138,36 @@ def test_cli_errors_are_one_line(tmp_path):
     assert r.returncode == 1 and "no config.json" in r.stderr
 
 
+def test_more_cli_errors_are_one_line(tmp_path, capsys):
+    """In-process (no interpreter start-up per case): each bad input exits 1 or 2 with a message."""
+    import json
+
+    from gcil_jax.config import Config
+
+    for argv, code, msg in ((["bench", "--env", "mars"], 1, "unknown env 'mars'"),
+                            (["bench", "--env-steps", "--physics", "foo"], 1, "--physics must list"),
+                            (["bench", "--seeds", "0"], 1, "--seeds must be >= 1"),
+                            (["bench", "--algo", "nope"], 1, "unknown algo 'nope'"),
+                            (["bench", "--env", "four_rooms,block_pusher"], 1, "takes one --env"),
+                            (["train", "--env", "mars"], 2, "invalid choice"),
+                            (["train", "--total-steps", "0"], 2, "must be >= 1"),
+                            (["train", "--devices", "-1"], 1, "devices must be >= 0")):
+        try:
+            rc = main(argv)
+        except SystemExit as e:  # argparse
+            rc = e.code
+        err = capsys.readouterr().err
+        assert rc == code and msg in err and "Traceback" not in err, (argv, rc, err)
+    # a run directory with a config but no checkpoint: resume and eval say so
+    run_dir = tmp_path / "empty"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(Config(algo="bc", n_demos=2).to_json())
+    for argv, msg in ((["train", "--resume", str(run_dir)], "holds no checkpoint"), (["eval", str(run_dir)], "no checkpoint")):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err, (argv, err)
+
+
 def test_help_explains_every_flag():
     r = _cli("train", "--help")
     assert r.returncode == 0
