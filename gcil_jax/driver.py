@@ -67,6 +67,10 @@ def _seed_ids(cfg: Config):
     return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
 
 
+def _as_f32(a: np.ndarray) -> np.ndarray:
+    return a.astype(np.float32) if np.issubdtype(a.dtype, np.floating) else a
+
+
 def _read_rows(path: str) -> list[dict]:
     if not os.path.exists(path):
         return []
@@ -167,7 +171,9 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     try:
         it, ch = meta["iteration"], meta["chunk"]
         iter_t, iter_steps0, iter_upd0 = time.perf_counter(), None, None
-        infos = [{k: np.asarray(v) for k, v in d.items()} for d in meta.get("infos", [])]
+        # a mid-iteration checkpoint's chunk infos come back from JSON as float64: cast them to the
+        # chunks' float32 (exact) so the iteration's means match an uninterrupted run's bit for bit
+        infos = [{k: _as_f32(np.asarray(v)) for k, v in d.items()} for d in meta.get("infos", [])]
         while it < n_iters:
             if iter_steps0 is None:
                 iter_steps0 = int(np.asarray(learner.env_steps)[0])

@@ -86,6 +86,30 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
         assert len(f.readlines()) == 2
     for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(resumed.learner)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # interrupted mid-iteration (after chunk 3 of 4: the partial iteration's infos go into the
+    # checkpoint), then resumed: the same rows and the same learner as the uninterrupted run
+    from gcil_jax import driver
+
+    real_progress = driver._progress
+
+    class InterruptAfter3(real_progress):
+        def advance(self, learner, info):
+            super().advance(learner, info)
+            self.n = getattr(self, "n", 0) + 1
+            if self.n == 3:
+                signal.raise_signal(signal.SIGINT)  # the driver's handler: stop at this chunk boundary
+
+    driver._progress = InterruptAfter3
+    try:
+        cut = run(cfg, str(tmp_path / "cut"), progress=False, plot=False, log=lambda s: None)
+    finally:
+        driver._progress = real_progress
+    assert cut.status == "interrupted" and len(cut.rows) == 1
+    assert max(int(n) for n in os.listdir(tmp_path / "cut" / "checkpoints") if n.isdigit()) == 3
+    cont = run(cfg, str(tmp_path / "cut"), resume=True, progress=False, plot=False, log=lambda s: None)
+    assert _strip(cont.rows) == _strip(full.rows)
+    for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(cont.learner)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # the split run's checkpoint continues on one device (as on another machine), up to float rounding
     assert len(tr.seed_devices(cfg)) == 2
     run(cfg, str(tmp_path / "moved"), max_iters=1, progress=False, plot=False, log=lambda s: None)
