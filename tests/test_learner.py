@@ -152,3 +152,34 @@ def test_weight_inits_are_the_named_ones():
     L0 = np.asarray(lec["MLP_0"]["Dense_0"]["kernel"])
     assert abs(L0.std() - 1 / np.sqrt(6)) < 0.2 / np.sqrt(6)  # lecun normal: variance 1 / fan_in
     assert not np.allclose(W0, L0)
+
+
+def test_q_filter_keeps_bc_only_where_the_expert_action_beats_the_policy():
+    """Stand-in nets (pi = params, Q = -|a - a*|^2): the Q-filtered BC term, and the actor's Q term,
+    against their definitions computed in NumPy."""
+    from gcil_jax.losses import Nets, actor_loss
+    from gcil_jax.networks import Normalizer
+
+    rng = np.random.default_rng(0)
+    n, od, gd, ad = 12, 3, 2, 2
+    best = np.array([0.5, -0.5], np.float32)  # the critic's favourite action
+    nets = Nets(actor=lambda p, o, g: jnp.broadcast_to(p, o.shape[:-1] + (ad,)),
+                critic_heads=lambda p, o, g, a: -jnp.sum((a - best) ** 2, -1, keepdims=True), norm_clip=5.0)
+    pi = jnp.asarray([0.2, -0.2], jnp.float32)
+    exp_a = rng.uniform(-1, 1, (n, ad)).astype(np.float32)
+    mk = lambda a: rb.Transition(obs=jnp.asarray(rng.normal(size=(n, od)), jnp.float32), action=jnp.asarray(a),
+                                 next_obs=jnp.zeros((n, od)), ag=jnp.zeros((n, gd)), next_ag=jnp.zeros((n, gd)),
+                                 goal=jnp.zeros((n, gd)), relabeled=jnp.zeros((n,), bool))
+    batch, expert = mk(np.zeros((n, ad), np.float32)), mk(exp_a)
+    norm = Normalizer.create(od, gd)
+    q = lambda a: -np.sum((a - best) ** 2, -1)
+    keep = q(exp_a) > q(np.asarray(pi))
+    assert 0 < keep.sum() < n  # both kinds of rows present
+    err = np.sum((np.asarray(pi) - exp_a) ** 2, -1)
+    for q_filter, bc_want in ((True, err[keep].mean()), (False, err.mean())):
+        loss, info = actor_loss(pi, None, nets, norm, batch, expert, jnp.asarray(0.5), q_filter, 0.0)
+        np.testing.assert_allclose(float(info["bc_loss"]), bc_want, rtol=1e-5)
+        np.testing.assert_allclose(float(info["actor_q_loss"]), -q(np.asarray(pi)), rtol=1e-5)
+        np.testing.assert_allclose(float(loss), -q(np.asarray(pi)) + 0.5 * bc_want, rtol=1e-5)
+        if q_filter:
+            np.testing.assert_allclose(float(info["q_filter_frac"]), keep.mean(), rtol=1e-6)
