@@ -74,6 +74,10 @@ def _strip(rows):
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
+def _ckpt_steps(run_dir):
+    return sorted(int(n) for n in os.listdir(run_dir / "checkpoints") if n.isdigit())
+
+
 def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     cfg = tiny(algo="her", seeds=2)
     full = run(cfg, str(tmp_path / "full"), progress=False, plot=False, log=lambda s: None)
@@ -105,7 +109,7 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     finally:
         driver._progress = real_progress
     assert cut.status == "interrupted" and len(cut.rows) == 1
-    assert max(int(n) for n in os.listdir(tmp_path / "cut" / "checkpoints") if n.isdigit()) == 3
+    assert _ckpt_steps(tmp_path / "cut")[-1] == 3  # the mid-iteration checkpoint
     cont = run(cfg, str(tmp_path / "cut"), resume=True, progress=False, plot=False, log=lambda s: None)
     assert _strip(cont.rows) == _strip(full.rows)
     for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(cont.learner)):
@@ -127,7 +131,7 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     bad = tiny(algo="her", seeds=2, critic_lr=1e30, total_steps=3 * 2 * 2 * 2 * 300)
     with pytest.raises(TrainingError, match="non-finite"):
         run(bad, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
-    assert max(int(n) for n in os.listdir(tmp_path / "part" / "checkpoints") if n.isdigit()) == 4  # iteration 2 x 2 chunks
+    assert _ckpt_steps(tmp_path / "part")[-1] == 4  # iteration 2 x 2 chunks
     # a fresh run into a directory holding another run is refused (nothing touched) unless overwrite
     saved = (tmp_path / "full" / "config.json").read_text()
     with pytest.raises(TrainingError, match="already holds a run"):
@@ -136,7 +140,7 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     again = run(dataclasses.replace(cfg, seed=5), str(tmp_path / "full"), max_iters=1, overwrite=True,
                 progress=False, plot=False, log=lambda s: None)
     assert again.status == "stopped" and len(again.rows) == 1
-    assert sorted(n for n in os.listdir(tmp_path / "full" / "checkpoints") if n.isdigit()) == ["2"]  # old 4 gone
+    assert _ckpt_steps(tmp_path / "full") == [2]  # the old run's 2 and 4 gone, the new run's 2 written
     with open(tmp_path / "full" / "metrics.jsonl") as f:
         assert len(f.readlines()) == 1
     assert json.loads((tmp_path / "full" / "config.json").read_text())["seed"] == 5
