@@ -295,14 +295,18 @@ class _progress:
             self.p.stop()
 
 
-def restore_run(run_dir: str, **overrides):
-    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
+def load_run_config(run_dir: str) -> Config:
+    """A run directory's saved Config (cheap: nothing is built or compiled)."""
     cfg_path = os.path.join(run_dir, "config.json")
     if not os.path.exists(cfg_path):
         raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
     with open(cfg_path) as f:
-        cfg = Config.from_dict(json.load(f))
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+        return Config.from_dict(json.load(f))
+
+
+def restore_run(run_dir: str, **overrides):
+    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
+    cfg = dataclasses.replace(load_run_config(run_dir), **{k: v for k, v in overrides.items() if v is not None})
     env, demos, fns = build(cfg)
     mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
     try:

@@ -44,19 +44,26 @@ def _four_rooms_axes(ax):
     ax.set_yticks([])
 
 
-def _require_four_rooms(cfg):
+def _check_map_run(run_dir: str, seed_index: int, need_disc: bool = False):
+    """Refuse a map plot of a run it cannot draw before anything is restored or compiled."""
+    from gcil_jax.driver import load_run_config
+
+    cfg = load_run_config(run_dir)
     if cfg.env != "four_rooms":
         raise ValueError(f"map plots are drawn for four_rooms only, this run is {cfg.env!r}")
+    if need_disc and not cfg.uses_disc:
+        raise ValueError(f"run {run_dir!r} ({cfg.algo}) has no discriminator; use a gail or goalgail run")
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]" if cfg.seeds > 1
+                         else f"--seed-index must be 0: the run has one seed")
 
 
 def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None, **_) -> str:
     """Each evaluation cell coloured by whether the policy reaches it (paper Figure 2)."""
     from gcil_jax.driver import restore_run
 
+    _check_map_run(run_dir, seed_index)
     cfg, env, fns, learner, meta = restore_run(run_dir)
-    _require_four_rooms(cfg)
-    if not 0 <= seed_index < cfg.seeds:
-        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     reached = np.asarray(fns.evaluate_goals(learner))[seed_index]
     goals = np.asarray(env.eval_goals())
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -83,12 +90,8 @@ def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
     from envs import four_rooms as fr
     from gcil_jax.driver import restore_run
 
+    _check_map_run(run_dir, seed_index, need_disc=True)
     cfg, env, fns, learner, meta = restore_run(run_dir)
-    _require_four_rooms(cfg)
-    if not cfg.uses_disc:
-        raise ValueError(f"run {run_dir!r} ({cfg.algo}) has no discriminator; use a gail or goalgail run")
-    if not 0 <= seed_index < cfg.seeds:
-        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     one = jax.tree.map(lambda x: x[seed_index], learner)
     g = np.asarray(goal if goal is not None else (-17.0, -17.0), np.float32)
     xs = np.linspace(-19.5, 3.5, n, dtype=np.float32)
@@ -130,5 +133,7 @@ def plot_curve_from_run(run_dir: str, out: str, **_) -> str:
     if not os.path.exists(path):
         raise ValueError(f"{run_dir!r} has no metrics.jsonl")
     rows = [json.loads(x) for x in open(path) if x.strip()]
+    if not rows:
+        raise ValueError(f"{run_dir!r} has no finished iteration yet (metrics.jsonl is empty)")
     coverage_curve(rows, out)
     return out

@@ -1,4 +1,5 @@
 """Demo files: round trip and validation errors; the CLI's one-line errors."""
+import json
 import subprocess
 import sys
 
@@ -229,6 +230,27 @@ def test_cli_suboptimal_demos_and_plots(tmp_path, capsys):
         with open(png, "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     assert main(["plot", "disc", str(run_dir), "--seed-index", "0", "--goal", "1,1"]) == 0
+
+    # runs a plot cannot draw: one line each, refused from config.json alone (no checkpoint needed)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    for name, edit in (("her", {"algo": "her"}), ("bp", {"env": "block_pusher"}), ("two", {"seeds": 2})):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "config.json").write_text(json.dumps({**cfg, **edit}))
+        (d / "metrics.jsonl").write_text("")
+    cases = [(["disc", run_dir, "--seed-index", "1"], "--seed-index must be 0"),
+             (["coverage", run_dir, "--seed-index", "-1"], "--seed-index must be 0"),
+             (["coverage", tmp_path / "two", "--seed-index", "2"], "--seed-index must be in [0, 1]"),
+             (["disc", tmp_path / "her"], "(her) has no discriminator"),
+             (["coverage", tmp_path / "bp"], "four_rooms only"),
+             (["curve", tmp_path / "her"], "metrics.jsonl is empty"),
+             (["curve", tmp_path], "no metrics.jsonl"),
+             (["coverage", tmp_path], "is not a run directory")]
+    for args, msg in cases:
+        capsys.readouterr()
+        assert main(["plot"] + [str(x) for x in args]) == 1, args
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err and err.count("\n") == 1, (args, err)
 
 
 def test_cli_bench_prints_a_table(capsys):
