@@ -191,10 +191,19 @@ def test_sample_window_caps_what_the_agent_buffer_samples(env, demos):
     L, _ = fns.chunk(fns.init(jnp.arange(1)))
     n = int(L.buffer.size[0])
     assert n > 0 and np.all(np.asarray(L.buffer.length[0])[:n] == 7)  # all T steps kept, then capped at 7
-    fns = tr.make_train(tiny(algo="her", sample_window=7), env, demos)
+    from envs.four_rooms import FourRooms
+
+    near = FourRooms(walls=env.walls, success_dist=16.0)  # wide goals: some episodes end within the window
+    fns = tr.make_train(tiny(algo="her", sample_window=7), near, demos)
     L, _ = fns.chunk(fns.init(jnp.arange(1)))
-    lengths = np.asarray(L.buffer.length[0])[:int(L.buffer.size[0])]
-    assert lengths.max() <= 7 and lengths.min() >= 1
+    n = int(L.buffer.size[0])
+    lengths = np.asarray(L.buffer.length[0])[:n]
+    # NumPy oracle from the stored trajectories: cut at the first success + 1 (else T), then capped at 7
+    ag, goal = np.asarray(L.buffer.ag[0])[:n], np.asarray(L.buffer.goal[0])[:n]
+    hit = np.linalg.norm(ag[:, 1:] - goal[:, None], axis=-1) < near.success_dist
+    cut = np.where(hit.any(1), hit.argmax(1) + 1, near.horizon)
+    np.testing.assert_array_equal(lengths, np.minimum(cut, 7))
+    assert (cut < 7).any() and (cut > 7).any()  # both the success cut and the window cap are exercised
 
 
 def test_coverage_within_the_authors_steps_against_a_numpy_first_success(env, demos):
