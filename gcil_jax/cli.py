@@ -67,6 +67,9 @@ def _env_names():
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
+    from gcil_jax import __version__
+
+    p.add_argument("--version", action="version", version=f"gcil-jax {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(

@@ -175,6 +175,13 @@ def test_help_explains_every_flag():
     for flag in ("--env", "--algo", "--seeds", "--demos", "--total-steps", "--out", "--resume", "--schedule",
                  "--q-filter", "--no-expert-relabel", "--eval-noise", "--tensorboard"):
         assert flag in r.stdout
+    import tomllib
+    from pathlib import Path
+
+    with open(Path(__file__).parents[1] / "pyproject.toml", "rb") as f:
+        version = tomllib.load(f)["project"]["version"]
+    r = _cli("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"gcil-jax {version}"
 
 
 def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
