@@ -5,6 +5,7 @@ import os
 from typing import Any
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
 
@@ -16,9 +17,13 @@ def manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
     )
 
 
-def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict) -> None:
-    """Save synchronously (the buffer is donated to the next chunk, so wait here)."""
-    state = serialization.to_state_dict(jax.device_get(learner))
+def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds: int | None = None) -> None:
+    """Save synchronously (the buffer is donated to the next chunk, so wait here).  With
+    ``seeds``, only the first ``seeds`` rows of the seed axis (a padded learner's real seeds)."""
+    host = jax.device_get(learner)
+    if seeds is not None:
+        host = jax.tree.map(lambda x: x[:seeds], host)
+    state = serialization.to_state_dict(host)
     mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
              force=True)
     mgr.wait_until_finished()
@@ -28,16 +33,24 @@ def latest_step(mgr: ocp.CheckpointManager) -> int | None:
     return mgr.latest_step()
 
 
-def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None) -> tuple[Any, dict]:
-    """Restore into the structure of ``template`` (a freshly initialised learner)."""
+def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
+            seeds: int | None = None) -> tuple[Any, dict]:
+    """Restore into the structure of ``template`` (a freshly initialised learner).  With
+    ``seeds``, the checkpoint holds that many seeds and the template's longer (padded) seed
+    axis is filled by repeating the last one, as :func:`gcil_jax.train.padded_seeds` does."""
     step = mgr.latest_step() if step is None else step
     if step is None:
         raise FileNotFoundError("no checkpoint found")
     target = serialization.to_state_dict(template)
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+    if seeds is not None:
+        abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct((seeds,) + a.shape[1:], a.dtype), abstract)
     out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                     meta=ocp.args.JsonRestore()))
-    restored = serialization.from_state_dict(template, out["state"])
+    state = out["state"]
+    if seeds is not None:
+        state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
+    restored = serialization.from_state_dict(template, state)
     # on the template's devices (a run's seeds may be split over several)
     restored = jax.tree.map(lambda t, x: jax.device_put(x, t.sharding), template, restored)
     return restored, dict(out["meta"])

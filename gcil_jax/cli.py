@@ -95,8 +95,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program, split over --devices (default 1)")
     t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
     t.add_argument("--devices", type=int, default=None,
-                   help="devices the seeds are split over (on a CPU one device per core); 0: as many as divide "
-                        "--seeds (default 0)")
+                   help="devices the seeds are split over (on a CPU one device per core; at most --seeds); when it does not "
+                        "divide --seeds the last seed is repeated to fill the last device; 0: the fewest devices that "
+                        "give each the smallest share (default 0)")
     t.add_argument("--demos", default=None, metavar="FILE",
                    help="demonstration .npz (gcil-jax demos); default: --n-demos built-in expert demos generated on the fly")
     t.add_argument("--n-demos", type=_positive_int, default=None, help=f"number of built-in demos (default {d.n_demos})")
@@ -235,7 +236,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
                    help="parallel-env counts for the scaling curve of the first method; '' to skip (default 1,4,16,64,256,1024,4096)")
     b.add_argument("--devices", type=int, default=0,
-                   help="devices each seed count is split over, as train --devices (default 0: as many as divide it)")
+                   help="devices each seed count is split over, as train --devices (default 0: automatic)")
     b.add_argument("--no-flops", action="store_true", help="skip the FLOP count and the matmul-peak measurement")
     b.add_argument("--out", default=None, help="also write the rows to this JSON file and a Markdown table next to it")
     b.add_argument("--env-steps", action="store_true",

@@ -129,7 +129,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     if resume:
         if ckpt.latest_step(mgr) is None:
             raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
-        learner, meta = ckpt.restore(mgr, learner)
+        learner, meta = ckpt.restore(mgr, learner, seeds=cfg.seeds)
         rows = [r for r in _read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
         _write_rows(out, rows)
         log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
@@ -141,7 +141,9 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     if cfg.uses_env:
         b = learner.buffer
         log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
-            f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}")
+            f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
+            + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {len(train_lib.seed_devices(cfg))} devices"
+               if b.obs.shape[0] > cfg.seeds else ""))
 
     t0 = time.perf_counter()
     compiled = fns.chunk.lower(learner).compile()
@@ -228,7 +230,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                     per_seed = f" (seeds {' / '.join(f'{c:.3f}' for c in cov)})" if cfg.seeds > 1 else ""
                     log(f"iteration {it}/{n_iters}: {env_steps:,} env steps, {updates:,} updates, "
                         f"coverage {row['coverage']:.3f}{per_seed}, {elapsed():,.0f} s")
-                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()})
+                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()},
+                          seeds=cfg.seeds)
                 if stop_when is not None and it < n_iters and stop_when(row):
                     status = "stopped"
                     break
@@ -237,7 +240,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                     partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
                     ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
                               {"iteration": it, "chunk": ch, "infos": partial,
-                               "elapsed": elapsed()})
+                               "elapsed": elapsed()}, seeds=cfg.seeds)
                 status = "interrupted"
                 break
         if it >= n_iters and n_iters < full_iters:
@@ -312,7 +315,7 @@ def restore_run(run_dir: str, **overrides):
     try:
         if ckpt.latest_step(mgr) is None:
             raise TrainingError(f"{run_dir!r} holds no checkpoint")
-        learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)))
+        learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)), seeds=cfg.seeds)
     finally:
         mgr.close()
     return cfg, env, fns, learner, meta

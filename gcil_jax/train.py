@@ -51,7 +51,9 @@ class Learner:
 
 
 class TrainFns(NamedTuple):
-    init: Callable[[jax.Array], Learner]  # seeds (S,) int -> Learner with leading axis S (split over devices)
+    # seeds (S,) int -> Learner with leading axis padded_seeds(cfg) >= S (split over devices; rows
+    # past S repeat seed S - 1); every other function's outputs keep the S real seeds only
+    init: Callable[[jax.Array], Learner]
     chunk: Callable[[Learner], tuple[Learner, dict]]
     evaluate: Callable[[Learner], jax.Array]  # -> (S,) coverage
     evaluate_goals: Callable[[Learner], jax.Array]  # -> (S, n_eval) reached?
@@ -115,15 +117,27 @@ def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> No
 
 def seed_devices(cfg: Config) -> list:
     """The local devices ``cfg.seeds`` are split over: ``cfg.devices`` of them, or with 0 the
-    most of this machine's devices that divide the seed count evenly."""
+    fewest that give each device the smallest share (``ceil(seeds / devices)`` seeds).  When
+    the count does not divide the seeds, the last seed is repeated to fill the last device
+    (see :func:`padded_seeds`)."""
     devs = jax.local_devices()
     if cfg.devices > len(devs):
         raise ValueError(f"--devices {cfg.devices}: this machine has {len(devs)} {devs[0].platform} device"
                          f"{'s' if len(devs) > 1 else ''}")
-    if cfg.devices and cfg.seeds % cfg.devices:
-        raise ValueError(f"--devices {cfg.devices} does not divide --seeds {cfg.seeds}")
-    n = cfg.devices or max(d for d in range(1, min(len(devs), cfg.seeds) + 1) if cfg.seeds % d == 0)
-    return devs[:n]
+    if cfg.devices > cfg.seeds:
+        raise ValueError(f"--devices {cfg.devices} is more than --seeds {cfg.seeds}")
+    if cfg.devices:
+        return devs[:cfg.devices]
+    share = -(-cfg.seeds // min(len(devs), cfg.seeds))
+    return devs[:-(-cfg.seeds // share)]
+
+
+def padded_seeds(cfg: Config) -> int:
+    """The learner's seed axis: ``cfg.seeds`` rounded up to a multiple of the device count.
+    Rows past ``cfg.seeds`` repeat the last seed (the same numbers, computed twice) and are
+    dropped from every metric and checkpoint."""
+    n = len(seed_devices(cfg))
+    return -(-cfg.seeds // n) * n
 
 
 def over_seeds(f: Callable, devices: list) -> Callable:
@@ -379,13 +393,23 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return td_target(learner.target_actor, learner.target_critic, nets, learner.norm, batch,
                          reward, done, gamma, clip_lo, clip_hi)
 
-    devices = seed_devices(cfg)
+    devices, n_real = seed_devices(cfg), cfg.seeds
+    pad = padded_seeds(cfg) - n_real  # the learner keeps its padded seed axis from init on
+
+    def padded(ids):
+        return jnp.concatenate([ids, jnp.repeat(ids[-1:], pad)]) if pad else ids
+
+    def real(tree):  # the real seeds' rows of an output
+        return jax.tree.map(lambda x: x[:n_real], tree) if pad else tree
+
+    split = lambda f: over_seeds(f, devices)
+    split_chunk = split(chunk)
     return TrainFns(
-        init=jax.jit(over_seeds(jax.vmap(init_one), devices)),
-        chunk=jax.jit(over_seeds(chunk, devices), donate_argnums=0),
-        evaluate=jax.jit(over_seeds(evaluate, devices)),
-        evaluate_metrics=jax.jit(over_seeds(evaluate_metrics, devices)),
-        evaluate_goals=jax.jit(over_seeds(evaluate_goals, devices)),
+        init=jax.jit(lambda ids: split(jax.vmap(init_one))(padded(ids))),
+        chunk=jax.jit(lambda L: (lambda out: (out[0], real(out[1])))(split_chunk(L)), donate_argnums=0),
+        evaluate=jax.jit(lambda L: real(split(evaluate)(L))),
+        evaluate_metrics=jax.jit(lambda L: real(split(evaluate_metrics)(L))),
+        evaluate_goals=jax.jit(lambda L: real(split(evaluate_goals)(L))),
         disc_logit=jax.jit(disc_logit),
         policy=jax.jit(act),
         nets=nets,

@@ -37,16 +37,39 @@ def test_chunk_compiles_once_and_counts_steps(env, demos):
                            np.asarray(L.actor["MLP_0"]["Dense_0"]["kernel"][1]))
 
 
-def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos):
-    multi = tr.make_train(tiny(algo="bc_her", seeds=3), env, demos)
+def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_path):
+    from gcil_jax import checkpoint as ckpt
+
+    # 3 seeds on 2 devices: padded to 4 (2 per device), the 4th row repeating seed 2
+    cfg = tiny(algo="bc_her", seeds=3)
+    assert len(tr.seed_devices(cfg)) == 2 and tr.padded_seeds(cfg) == 4
+    multi = tr.make_train(cfg, env, demos)
     single = tr.make_train(tiny(algo="bc_her", seeds=1, seed=2), env, demos)
     Lm, Ls = multi.init(jnp.arange(3)), single.init(jnp.arange(2, 3))
+    assert Lm.env_steps.shape == (4,) and Lm.env_steps.sharding.device_set == set(jax.devices()[:2])
     for _ in range(2):
-        Lm, _ = multi.chunk(Lm)
+        Lm, info = multi.chunk(Lm)
         Ls, _ = single.chunk(Ls)
+    assert all(np.shape(v)[0] == 3 for v in jax.tree.leaves(info))  # outputs: the real seeds only
     for a, b in zip(jax.tree.leaves(Lm), jax.tree.leaves(Ls)):
         np.testing.assert_allclose(np.asarray(a[2]), np.asarray(b[0]), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(multi.evaluate(Lm))[2], np.asarray(single.evaluate(Ls))[0])
+    cov = np.asarray(multi.evaluate(Lm))
+    assert cov.shape == (3,)
+    np.testing.assert_allclose(cov[2], np.asarray(single.evaluate(Ls))[0])
+    assert multi.evaluate_goals(Lm).shape[0] == 3 and all(v.shape == (3,) for v in multi.evaluate_metrics(Lm).values())
+    # a checkpoint holds the 3 real seeds: it restores padded again, or unpadded on one device
+    mgr = ckpt.manager(str(tmp_path / "ck"))
+    ckpt.save(mgr, 1, Lm, {}, seeds=3)
+    again, _ = ckpt.restore(mgr, multi.init(jnp.arange(3)), seeds=3)
+    one_dev = tr.make_train(dataclasses.replace(cfg, devices=1), env, demos)
+    moved, _ = ckpt.restore(mgr, one_dev.init(jnp.arange(3)), seeds=3)
+    mgr.close()
+    assert moved.env_steps.shape == (3,) and again.env_steps.sharding.device_set == set(jax.devices()[:2])
+    for a, r, m in zip(jax.tree.leaves(Lm), jax.tree.leaves(again), jax.tree.leaves(moved)):
+        a, r, m = np.asarray(a), np.asarray(r), np.asarray(m)
+        np.testing.assert_array_equal(r[:3], a[:3])
+        np.testing.assert_array_equal(r[3], a[2])
+        np.testing.assert_array_equal(m, a[:3])
 
 
 def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
@@ -63,11 +86,12 @@ def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
     np.testing.assert_allclose(np.asarray(split.evaluate(Ls)), np.asarray(whole.evaluate(Lw)))
     assert not np.allclose(np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][0]),
                            np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][1]))  # still two seeds
-    with pytest.raises(ValueError, match="does not divide"):
-        tr.seed_devices(dataclasses.replace(cfg, seeds=3, devices=2))
+    with pytest.raises(ValueError, match="more than --seeds 1"):
+        tr.seed_devices(dataclasses.replace(cfg, seeds=1, devices=2))
     with pytest.raises(ValueError, match="this machine has"):
         tr.seed_devices(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1))
-    assert len(tr.seed_devices(dataclasses.replace(cfg, seeds=3))) == 1  # 2 does not divide 3
+    assert tr.padded_seeds(dataclasses.replace(cfg, seeds=3, devices=1)) == 3
+    assert [tr.padded_seeds(dataclasses.replace(cfg, seeds=n)) for n in (1, 2, 3, 5)] == [1, 2, 4, 6]
 
 
 def _strip(rows):
