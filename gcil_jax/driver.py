@@ -166,6 +166,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
 
     old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
     bar = _progress(progress, n_iters * cfg.chunks_per_iter, meta["iteration"] * cfg.chunks_per_iter + meta["chunk"])
+    if rows:  # resumed: show the last evaluation until the next one
+        bar.iteration(rows[-1]["iteration"], rows[-1])
     status = "done"
     elapsed0 = meta["elapsed"]
     wall0 = time.perf_counter()
@@ -263,7 +265,8 @@ class _progress:
 
     def __init__(self, enabled: bool, total: int, done: int):
         self.p = None
-        self.last = {}
+        self.last = {}  # env steps / updates at the previous chunk
+        self.done = {"it": 0, "cov": float("nan")}  # the last evaluated iteration
         self.t = time.perf_counter()
         if not enabled:
             return
@@ -286,12 +289,11 @@ class _progress:
             speed = f" | {(steps - self.last['s']) / dt:,.0f} steps/s {(upd - self.last['u']) / dt:,.0f} upd/s"
         self.last.update(s=steps, u=upd)
         self.t = now
-        cov = self.last.get("cov", float("nan"))
-        self.p.update(self.task, advance=1,
-                      info=f"it {self.last.get('it', 0)} | {steps:,} env steps | coverage {cov:.3f}{speed}")
+        self.p.update(self.task, advance=1, info=f"it {self.done['it']} | {steps:,} env steps | "
+                                                 f"coverage {self.done['cov']:.3f}{speed}")
 
     def iteration(self, it, row):
-        self.last.update(it=it, cov=row["coverage"])
+        self.done.update(it=it, cov=row["coverage"])
 
     def close(self):
         if self.p is not None:
