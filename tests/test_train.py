@@ -108,7 +108,7 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     assert full.status == "done" and len(full.rows) == 2
     part = run(cfg, str(tmp_path / "part"), max_iters=1, progress=False, plot=False, log=lambda s: None)
     assert part.status == "stopped" and len(part.rows) == 1
-    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
+    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=True, plot=False, log=lambda s: None)  # the bar too
     assert _strip(resumed.rows) == _strip(full.rows)
     with open(tmp_path / "part" / "metrics.jsonl") as f:
         assert len(f.readlines()) == 2
