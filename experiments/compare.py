@@ -210,7 +210,11 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     ax.set_ylabel("coverage")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    if len(ax.get_legend_handles_labels()[1]) > 5:  # a long legend goes beside the axes, off the curves
+        fig.set_size_inches(10.5, 4.5)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    else:
+        ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "curves.png"), dpi=110)
