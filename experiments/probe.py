@@ -29,6 +29,8 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
     cfg, env, fns, learner, _ = restore_run(run_dir)
     if cfg.env not in ("block_pusher", "fetch_pick_and_place"):
         raise ValueError(f"run {run_dir!r} is {cfg.env}; the probe reads block_pusher and fetch_pick_and_place runs")
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     one = jax.tree.map(lambda x: x[seed_index], learner)
     actor_fns, actor = fns, one
     if policy_from is not None:  # roll out another run's policy, scored by this run's discriminator

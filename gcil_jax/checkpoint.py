@@ -48,6 +48,12 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                     meta=ocp.args.JsonRestore()))
     state = out["state"]
+    # orbax reads host-saved arrays back at whatever shape they were written: check them here
+    want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])
+    for path, x in jax.tree_util.tree_flatten_with_path(state)[0]:
+        if path in want and np.shape(x) != tuple(want[path].shape):
+            raise ValueError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, this "
+                             f"run's learner needs {tuple(want[path].shape)} (another seed count or buffer size?)")
     if seeds is not None:
         state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
     restored = serialization.from_state_dict(template, state)

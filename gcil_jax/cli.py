@@ -95,9 +95,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program, split over --devices (default 1)")
     t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
     t.add_argument("--devices", type=int, default=None,
-                   help="devices the seeds are split over (on a CPU one device per core; at most --seeds); when it does not "
-                        "divide --seeds the last seed is repeated to fill the last device; 0: the fewest devices that "
-                        "give each the smallest share (default 0)")
+                   help="at most this many devices the seeds are split over (on a CPU one device per core; at most --seeds): "
+                        "the fewest that give each the smallest share (--seeds 4 --devices 3 runs 2 + 2 on 2); when they "
+                        "do not divide --seeds the last seed is repeated to fill the last device; 0: all of this "
+                        "machine's (default 0)")
     t.add_argument("--demos", default=None, metavar="FILE",
                    help="demonstration .npz (gcil-jax demos); default: --n-demos built-in expert demos generated on the fly")
     t.add_argument("--n-demos", type=_positive_int, default=None, help=f"number of built-in demos (default {d.n_demos})")

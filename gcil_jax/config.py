@@ -102,11 +102,12 @@ class Config:
     algo: str = "goalgail"
     seed: int = 0
     seeds: int = 1
-    # devices the seeds are split over (each runs its share of the vmapped seeds; one CPU
-    # device per core, see gcil_jax/__init__.py; at most --seeds; a count that does not divide
-    # --seeds repeats the last seed to fill the last device); 0: the fewest devices that give
-    # each the smallest share, ceil(seeds / devices).  A resource setting: a seed's numbers
-    # match the unsplit run's up to float rounding, and --resume may change it.
+    # at most this many devices the seeds are split over (each runs its share of the vmapped
+    # seeds; one CPU device per core, see gcil_jax/__init__.py; at most --seeds), the fewest
+    # that give each the smallest share, ceil(seeds / devices); a count that does not divide
+    # --seeds repeats the last seed to fill the last device; 0: all of this machine's.  A
+    # resource setting: a seed's numbers match the unsplit run's up to float rounding, and
+    # --resume may change it.
     devices: int = 0
     total_steps: int = 2_400_000  # env steps (gradient updates for algo=bc)
     # schedule

@@ -116,19 +116,19 @@ def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> No
 
 
 def seed_devices(cfg: Config) -> list:
-    """The local devices ``cfg.seeds`` are split over: ``cfg.devices`` of them, or with 0 the
-    fewest that give each device the smallest share (``ceil(seeds / devices)`` seeds).  When
-    the count does not divide the seeds, the last seed is repeated to fill the last device
-    (see :func:`padded_seeds`)."""
+    """The local devices ``cfg.seeds`` are split over: the fewest that give each device a share
+    of ``ceil(seeds / D)`` seeds, with ``D = cfg.devices`` or, with 0, as many as this machine
+    has (at most the seed count).  When the count does not divide the seeds, the last seed is
+    repeated to fill the last device (see :func:`padded_seeds`)."""
     devs = jax.local_devices()
     if cfg.devices > len(devs):
         raise ValueError(f"--devices {cfg.devices}: this machine has {len(devs)} {devs[0].platform} device"
                          f"{'s' if len(devs) > 1 else ''}")
     if cfg.devices > cfg.seeds:
         raise ValueError(f"--devices {cfg.devices} is more than --seeds {cfg.seeds}")
-    if cfg.devices:
-        return devs[:cfg.devices]
-    share = -(-cfg.seeds // min(len(devs), cfg.seeds))
+    share = -(-cfg.seeds // (cfg.devices or min(len(devs), cfg.seeds)))
+    # the fewest devices giving that share: none is left holding only repeated seeds
+    # (--seeds 4 --devices 3 runs 2 + 2 on 2)
     return devs[:-(-cfg.seeds // share)]
 
 

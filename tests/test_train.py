@@ -41,7 +41,7 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_pat
     from gcil_jax import checkpoint as ckpt
 
     # 3 seeds on 2 devices: padded to 4 (2 per device), the 4th row repeating seed 2
-    cfg = tiny(algo="bc_her", seeds=3)
+    cfg = tiny(algo="bc_her", seeds=3, devices=2)
     assert len(tr.seed_devices(cfg)) == 2 and tr.padded_seeds(cfg) == 4
     multi = tr.make_train(cfg, env, demos)
     single = tr.make_train(tiny(algo="bc_her", seeds=1, seed=2), env, demos)
@@ -63,6 +63,9 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_pat
     again, _ = ckpt.restore(mgr, multi.init(jnp.arange(3)), seeds=3)
     one_dev = tr.make_train(dataclasses.replace(cfg, devices=1), env, demos)
     moved, _ = ckpt.restore(mgr, one_dev.init(jnp.arange(3)), seeds=3)
+    # a checkpoint of another seed count is refused, naming the leaf
+    with pytest.raises(ValueError, match=r"has shape \(3,.*needs \(2,"):
+        ckpt.restore(mgr, multi.init(jnp.arange(3)), seeds=2)
     mgr.close()
     assert moved.env_steps.shape == (3,) and again.env_steps.sharding.device_set == set(jax.devices()[:2])
     for a, r, m in zip(jax.tree.leaves(Lm), jax.tree.leaves(again), jax.tree.leaves(moved)):
@@ -91,7 +94,8 @@ def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
     with pytest.raises(ValueError, match="this machine has"):
         tr.seed_devices(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1))
     assert tr.padded_seeds(dataclasses.replace(cfg, seeds=3, devices=1)) == 3
-    assert [tr.padded_seeds(dataclasses.replace(cfg, seeds=n)) for n in (1, 2, 3, 5)] == [1, 2, 4, 6]
+    assert [tr.padded_seeds(dataclasses.replace(cfg, seeds=n, devices=2)) for n in (2, 3, 5)] == [2, 4, 6]
+    assert len(tr.seed_devices(dataclasses.replace(cfg, seeds=1))) == 1  # automatic: never more than the seeds
 
 
 def _strip(rows):
@@ -285,3 +289,16 @@ def test_demo_q_metrics_against_a_per_transition_loop(env, demos):
 
 def fns_keys(fns, L):
     return set(fns.evaluate_metrics(L))
+
+
+def test_seed_split_on_four_devices_uses_the_fewest_that_give_the_smallest_share():
+    """On a 4-device process (a subprocess: this one has 2): (seeds, --devices) -> (devices used,
+    padded seed axis), worked out by hand; no device is left holding only repeated seeds."""
+    code = ("import dataclasses, json; from gcil_jax import train as tr; from gcil_jax.config import Config; "
+            "print(json.dumps([[len(tr.seed_devices(Config(seeds=n, devices=d))), tr.padded_seeds(Config(seeds=n, devices=d))]"
+            " for n, d in ((4, 3), (5, 4), (3, 0), (5, 0), (4, 0), (6, 4), (7, 0), (2, 1))]))")
+    env = {**os.environ, "JAX_NUM_CPU_DEVICES": "4"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got == [[2, 4], [3, 6], [3, 3], [3, 6], [4, 4], [3, 6], [4, 8], [1, 2]]
