@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from gcil_jax.config import Config, make_env, with_schedule
 from gcil_jax.demos import generate
-from gcil_jax.train import make_train, seed_devices
+from gcil_jax.train import make_train, padded_seeds, seed_devices
 
 
 def _flops(fn, *args) -> float:
@@ -102,7 +102,10 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
     upd = cfg.cycles_per_chunk * cfg.updates_per_cycle * cfg.seeds
     steps = cfg.cycles_per_chunk * (cfg.n_envs * env.horizon if cfg.uses_env else 0) * cfg.seeds
     disc = cfg.cycles_per_chunk * cfg.disc_updates_per_cycle * cfg.seeds if cfg.uses_disc else 0
-    row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "devices": len(seed_devices(cfg)), "n_envs": cfg.n_envs,
+    # padded_seeds > seeds: rows repeating the last seed fill the last device; they are computed and
+    # held in memory (mem_mib) but not counted in the rates, gflops or peak_frac
+    row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "padded_seeds": padded_seeds(cfg),
+           "devices": len(seed_devices(cfg)), "n_envs": cfg.n_envs,
            "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
            "hidden": "x".join(map(str, cfg.hidden)),
            "updates_per_cycle": cfg.updates_per_cycle,
