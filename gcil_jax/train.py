@@ -403,10 +403,14 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return jax.tree.map(lambda x: x[:n_real], tree) if pad else tree
 
     split = lambda f: over_seeds(f, devices)
-    split_chunk = split(chunk)
+
+    def chunk_real(learner):  # the learner stays padded, the chunk's infos keep the real seeds
+        learner, info = split(chunk)(learner)
+        return learner, real(info)
+
     return TrainFns(
         init=jax.jit(lambda ids: split(jax.vmap(init_one))(padded(ids))),
-        chunk=jax.jit(lambda L: (lambda out: (out[0], real(out[1])))(split_chunk(L)), donate_argnums=0),
+        chunk=jax.jit(chunk_real, donate_argnums=0),
         evaluate=jax.jit(lambda L: real(split(evaluate)(L))),
         evaluate_metrics=jax.jit(lambda L: real(split(evaluate_metrics)(L))),
         evaluate_goals=jax.jit(lambda L: real(split(evaluate_goals)(L))),
