@@ -39,6 +39,13 @@ class TrainingError(RuntimeError):
 
 @dataclasses.dataclass
 class RunResult:
+    """What :func:`run` returns: the metric rows it logged, the final learner state and how
+    the run ended.  ``learner`` is the state as the compiled chunk holds it: its leading
+    seed axis is padded to a multiple of the devices it was split over (see
+    ``train.padded_seeds``), so with ``cfg.seeds`` not divisible by them its rows past
+    ``cfg.seeds`` are copies of the last seed; slice ``[: cfg.seeds]`` for the real seeds.
+    Checkpoints store only the real seeds."""
+
     rows: list[dict]
     learner: object
     status: str  # "done" | "interrupted" | "stopped"
@@ -124,6 +131,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     mgr = ckpt.manager(ckpt_dir)
 
     learner = fns.init(_seed_ids(cfg))
+    n_dev = len(train_lib.seed_devices(cfg))
     meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}
     rows: list[dict] = []
     if resume:
@@ -134,6 +142,10 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         _write_rows(out, rows)
         log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
             f"({int(np.asarray(learner.env_steps)[0])} env steps)")
+        if meta.get("devices", n_dev) != n_dev:  # checkpoints before session 18 do not say
+            log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
+                f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
+                f"run (pass --devices {meta['devices']} to keep the split)")
     else:
         for name in ("metrics.jsonl", "metrics.csv"):
             if os.path.exists(os.path.join(out, name)):
@@ -149,7 +161,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     compiled = fns.chunk.lower(learner).compile()
     compile_s = time.perf_counter() - t0
     log(f"compiled chunk in {compile_s:.1f} s ({cfg.cycles_per_chunk} cycles x {cfg.updates_per_cycle} updates, "
-        f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''})")
+        f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} on {n_dev} device{'s' if n_dev > 1 else ''})")
 
     writer = None
     if tensorboard:
@@ -232,7 +244,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                     per_seed = f" (seeds {' / '.join(f'{c:.3f}' for c in cov)})" if cfg.seeds > 1 else ""
                     log(f"iteration {it}/{n_iters}: {env_steps:,} env steps, {updates:,} updates, "
                         f"coverage {row['coverage']:.3f}{per_seed}, {elapsed():,.0f} s")
-                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed()},
+                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed(),
+                                                           "devices": n_dev},
                           seeds=cfg.seeds)
                 if stop_when is not None and it < n_iters and stop_when(row):
                     status = "stopped"
@@ -242,7 +255,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                     partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
                     ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
                               {"iteration": it, "chunk": ch, "infos": partial,
-                               "elapsed": elapsed()}, seeds=cfg.seeds)
+                               "elapsed": elapsed(), "devices": n_dev}, seeds=cfg.seeds)
                 status = "interrupted"
                 break
         if it >= n_iters and n_iters < full_iters:

@@ -112,7 +112,9 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     assert full.status == "done" and len(full.rows) == 2
     part = run(cfg, str(tmp_path / "part"), max_iters=1, progress=False, plot=False, log=lambda s: None)
     assert part.status == "stopped" and len(part.rows) == 1
-    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=True, plot=False, log=lambda s: None)  # the bar too
+    same_split = []
+    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=True, plot=False, log=same_split.append)  # the bar too
+    assert not [m for m in same_split if "device" in m and "note" in m]
     assert _strip(resumed.rows) == _strip(full.rows)
     with open(tmp_path / "part" / "metrics.jsonl") as f:
         assert len(f.readlines()) == 2
@@ -145,8 +147,11 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     # the split run's checkpoint continues on one device (as on another machine), up to float rounding
     assert len(tr.seed_devices(cfg)) == 2
     run(cfg, str(tmp_path / "moved"), max_iters=1, progress=False, plot=False, log=lambda s: None)
+    moved_log = []
     moved = run(dataclasses.replace(cfg, devices=1), str(tmp_path / "moved"), resume=True, progress=False,
-                plot=False, log=lambda s: None)
+                plot=False, log=moved_log.append)
+    assert [m for m in moved_log if "split over 2 devices and continues over 1" in m]
+    assert [m for m in moved_log if m.startswith("compiled chunk") and m.endswith("2 seeds on 1 device)")]
     assert moved.learner.env_steps.sharding.device_set == {jax.devices()[0]}
     saved = (tmp_path / "moved" / "config.json").read_text()
     with pytest.raises(ValueError, match="this machine has"):
