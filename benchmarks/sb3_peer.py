@@ -3,8 +3,8 @@
     pip install -e '.[peer]'        # stable-baselines3 (and torch); not needed for the tests
     python benchmarks/sb3_peer.py --target 0.1 --budget-s 900 --out benchmarks/sb3_peer.json
 
-Same task (SB3 runs on ``envs.gym_adapter.make("four_rooms")``, the trainer's own jitted
-dynamics), same networks (2 x 64 actor and critic), batch 256, Adam 1e-3, gamma 1 - 1/300,
+Same task (SB3 runs on ``envs.gym_adapter.make("four_rooms")`` with the trainer's default
+wall model, the trainer's own jitted dynamics), same networks (2 x 64 actor and critic), batch 256, Adam 1e-3, gamma 1 - 1/300,
 'future' relabeling with p = 0.8 (SB3 ``n_sampled_goal=4``), Gaussian exploration noise
 0.15 and the same update-to-data ratio as gcil-jax's ``fast`` preset (one update
 per 24 env steps), target averaging matched per update (0.95 per 100 updates ->
@@ -58,9 +58,10 @@ def run_sb3(target: float, budget_s: float, eval_every: int, seed: int) -> dict:
     from stable_baselines3.common.noise import NormalActionNoise
 
     from envs.gym_adapter import make
+    from gcil_jax.config import Config
 
     torch.set_num_threads(1)
-    env = make("four_rooms")
+    env = make("four_rooms", walls=Config().walls)  # the wall model gcil-jax trains on
     task = env.task
     T = task.horizon
     model = DDPG("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer,

@@ -142,17 +142,24 @@ class FourRooms:
     """Continuous Four Rooms; observation = goal space = (x, y)."""
 
     name: str = "four_rooms"
-    version: int = 1
     obs_dim: int = 2
     goal_dim: int = 2
     act_dim: int = 2
     horizon: int = HORIZON
     success_dist: float = SUCCESS_DIST
-    walls: str = "refuse"  # "refuse": a move into a wall is not taken; "slide": keep its free axis
+    # "slide" (the trainer's default, --walls): a move into a wall keeps its free axis;
+    # "refuse" (REFERENCE.md): it is not taken
+    walls: str = "slide"
+    VERSION_NOTE = " (four_rooms: version 1 = --walls refuse, 2 = slide)"
 
     def __post_init__(self):
         if self.walls not in ("refuse", "slide"):
             raise ValueError(f"walls must be 'refuse' or 'slide', got {self.walls!r}")
+
+    @property
+    def version(self) -> int:
+        """Recorded in demo files, so demos of one wall model do not load into the other."""
+        return 1 if self.walls == "refuse" else 2
 
     @property
     def gamma(self) -> float:

@@ -210,6 +210,8 @@ def parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
+    m.add_argument("--walls", choices=("refuse", "slide"), default=Config().walls,
+                   help=f"four_rooms: the wall model (as for train; default {Config().walls})")
     m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=Config().pusher_dynamics,
                    help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
     m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
@@ -333,7 +335,8 @@ def cmd_demos(a) -> int:
     import envs
     from gcil_jax import demos as dm
 
-    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics} if a.env == "block_pusher" else {}))
+    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics} if a.env == "block_pusher" else
+                              {"walls": a.walls} if a.env == "four_rooms" else {}))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig

@@ -115,6 +115,15 @@ def test_cli_demos_writes_a_valid_file(tmp_path, env, capsys):
     assert "success 1.00" in capsys.readouterr().out
     eps, _ = dm.load(str(out), env)
     assert eps.obs.shape[0] == 5
+    # the wall model is the trainer's default (slide) unless asked; files of one do not load into the other
+    from envs.four_rooms import FourRooms
+
+    assert env.walls == "slide" == FourRooms().walls
+    refuse = tmp_path / "refuse.npz"
+    assert main(["demos", "--env", "four_rooms", "--n", "5", "--walls", "refuse", "--out", str(refuse)]) == 0
+    with pytest.raises(dm.DemoFileError, match="version 1, this is version 2 \\(four_rooms: version 1 = --walls refuse"):
+        dm.load(str(refuse), env)
+    assert dm.load(str(refuse), FourRooms(walls="refuse"))[0].obs.shape[0] == 5
 
 
 def _cli(*args):

@@ -2,6 +2,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from envs import auto_reset_step
 from envs import four_rooms as fr
@@ -35,8 +36,10 @@ def test_start_cell_and_goal_space(env):
     assert len(quads) == 4
 
 
-def test_walls_block_moves(env):
-    # right next to the inner wall x = -8 (its face is at x = -7.5), moving into it is refused
+@pytest.mark.parametrize("walls", ["refuse", "slide"])
+def test_walls_block_moves(walls):
+    env = fr.FourRooms(walls=walls)
+    # right next to the inner wall x = -8 (its face is at x = -7.5), moving straight into it goes nowhere
     s = env.reset_to(None, jnp.zeros(2)).replace(obs=jnp.array([-7.3, 0.0]))
     s2 = env.step(s, jnp.array([-1.0, 0.0]))
     np.testing.assert_allclose(s2.obs, [-7.3, 0.0])
@@ -113,5 +116,6 @@ def test_slide_walls_keep_the_free_axis():
     np.testing.assert_allclose(s2.obs, [-7.3, 0.2], atol=1e-6)
     s3 = env.step(s.replace(obs=jnp.array([3.3, 3.3])), jnp.array([1.0, 1.0]))  # corner: stays
     np.testing.assert_allclose(s3.obs, [3.3, 3.3])
-    refuse = fr.FourRooms()
+    refuse = fr.FourRooms(walls="refuse")
     np.testing.assert_allclose(refuse.step(s, jnp.array([-1.0, 1.0])).obs, [-7.3, 0.0])
+    assert (refuse.version, env.version, fr.FourRooms().walls) == (1, 2, "slide")  # the trainer's default
