@@ -12,8 +12,11 @@ reward the trainer's sparse ``1[success]`` and the dynamics the task's own pure 
 (for MuJoCo tasks, the C backend by default on a CPU), so a Brax agent sees exactly what
 the gcil-jax trainer sees.  An episode ends at success (``terminate_on_success``, as in
 the trainer's training episodes) or after ``episode_length`` steps; ``metrics["success"]``
-is 1 on the step that reached the goal, so Brax's ``eval/episode_success`` is the share of
-evaluation episodes that reached their goal.
+is 1 on a step at the goal, so with termination (the default) Brax's
+``eval/episode_success`` is the share of evaluation episodes that reached their goal
+(without it, the number of steps spent there).  Success is the task's training test
+(``is_success``): on Block Pusher the whole 4-D goal, stricter than the block-only test
+behind gcil-jax's ``coverage``.
 
 Pass :func:`wrap_for_training` as ``wrap_env_fn``.  Brax's default ``AutoResetWrapper``
 restarts every environment slot from the state it was first reset to, which for a goal

@@ -104,8 +104,7 @@ class Physics:
         return q, v
 
     def step_numpy(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray):
-        """Host-side batched step with C MuJoCo (any backend; used by the Gymnasium adapter
-        and by tests as the reference)."""
+        """Host-side batched step with C MuJoCo (any backend; the tests' reference)."""
         if not hasattr(self, "_rollout"):
             self._nthread = 1
             self._datas = [mujoco.MjData(self.model)]

@@ -141,6 +141,17 @@ def markdown(rows: list[dict], cols: list[str] | None = None) -> str:
     return "\n".join(out)
 
 
+def write(out: str, res: dict, text: str) -> None:
+    """``res`` as JSON at ``out`` and ``text`` as its Markdown twin (same name, ``.md``)."""
+    import os
+
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    with open(out, "w") as f:
+        json.dump(res, f, indent=2)
+    with open(os.path.splitext(out)[0] + ".md", "w") as f:
+        f.write(text + "\n")
+
+
 def machine() -> str:
     import os
 
@@ -152,8 +163,6 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
     """The chunk table (each method x seed count), then the scaling curve over parallel envs
     (first method, one seed, one cycle per chunk). ``out``: JSON path; a Markdown twin is
     written next to it."""
-    import os
-
     t_start = time.perf_counter()
     rows = []
     for algo in algos:
@@ -180,11 +189,7 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
     res = {"machine": machine(), "env": env, "schedule": schedule, "cycles": cycles, "repeats": repeats,
            "rows": rows, "scaling_envs": scaling}
     if out:
-        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-        with open(out, "w") as f:
-            json.dump(res, f, indent=2)
-        with open(os.path.splitext(out)[0] + ".md", "w") as f:
-            f.write(text + "\n")
+        write(out, res, text)
     return res
 
 
@@ -234,6 +239,6 @@ def env_main(env_names: list[str], physics: list[str], ns: list[int], out: str |
                 rows.append(r)
                 print("| " + " | ".join(str(r[c]) for c in cols) + " |", flush=True)
     if out:
-        with open(out, "w") as f:
-            json.dump({"machine": machine(), "rows": rows}, f, indent=2)
+        write(out, {"machine": machine(), "rows": rows},
+              f"machine: {machine()}\nenv steps/s, median of {repeats} after a warm-up\n\n" + markdown(rows, cols))
     return rows

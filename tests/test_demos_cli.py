@@ -284,6 +284,17 @@ def test_cli_bench_prints_a_table(capsys):
     assert table.count("\n") == 2 and "updates_per_s" in table and "peak_frac" in table  # header, rule, one row
 
 
+def test_cli_env_steps_bench_writes_json_and_markdown(tmp_path, capsys):
+    out = tmp_path / "new" / "env.json"  # the folder does not exist yet
+    assert main(["bench", "--env-steps", "--env", "four_rooms", "--n-envs", "1,2", "--repeats", "1",
+                 "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["env"], r["n_envs"]) for r in rows] == [("four_rooms", 1), ("four_rooms", 2)]
+    assert all(r["env_steps_per_s"] > 0 for r in rows)
+    md = (tmp_path / "new" / "env.md").read_text()
+    assert md.count("| four_rooms | jnp |") == 2
+
+
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_generate_lengths_match_a_numpy_oracle(env, n):
     """Batch sizes around 4 once crashed XLA-CPU's compiler; lengths are the first success + 1."""
