@@ -239,13 +239,13 @@ def main(argv=None):
     if bool(a.variants) == bool(a.from_run):
         p.error("give either variants to train or --from-run LABEL=DIR, not both")
     if a.from_run:
-        from gcil_jax.driver import _read_rows
+        from gcil_jax.driver import read_rows
 
         results, envs = {}, set()
         for spec in a.from_run:
             label, sep, d = spec.partition("=")
             try:
-                rows = _read_rows(os.path.join(d, "metrics.jsonl"))
+                rows = read_rows(os.path.join(d, "metrics.jsonl"))
             except (OSError, ValueError):
                 rows = []
             if not sep or not label or not rows:

@@ -78,9 +78,9 @@ def variants(name: str, env: str) -> list[tuple[str, dict]]:
 
 
 def _rows(path: str) -> list[dict]:
-    if not os.path.exists(path):
-        return []
-    return [json.loads(x) for x in open(path) if x.strip()]
+    from gcil_jax.driver import read_rows
+
+    return read_rows(path)
 
 
 def _same_config(run_dir: str, cfg: Config) -> bool:
@@ -304,8 +304,22 @@ def summary_md(s: dict, out: str) -> str:
 def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
     """Gather every ``summary.json`` under ``root`` into one Markdown page."""
     paths = sorted(glob.glob(os.path.join(root, "*", "*", "summary.json")))
+    if not paths:  # never replace the report with an empty one (a mistyped --root)
+        raise ValueError(f"no figure summaries under {root!r} (expected {root}/ENV/NAME/summary.json)")
     order = {n: i for i, n in enumerate(FIGURES)}
-    sums = sorted((json.load(open(p)) | {"_dir": os.path.dirname(p)} for p in paths),
+
+    def load(p: str) -> dict:
+        try:
+            with open(p) as f:
+                s = json.load(f)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}: not JSON ({e})") from None
+        missing = [k for k in ("env", "figure", "claim", "pngs", "table", "command", "machine", "wall_s") if not isinstance(s, dict) or k not in s]
+        if missing:
+            raise ValueError(f"{p}: not a figure summary (lacks {', '.join(missing)})")
+        return s | {"_dir": os.path.dirname(p)}
+
+    sums = sorted((load(p) for p in paths),
                   key=lambda s: (ENVS.index(s["env"]) if s["env"] in ENVS else 99, order.get(s["figure"], 99), s["_dir"]))
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     rel = lambda p, d: os.path.relpath(os.path.join(d, p), os.path.dirname(out) or ".")  # noqa: E731
@@ -355,7 +369,11 @@ def main(argv=None) -> int:
     p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
     a = p.parse_args(argv)
     if a.name == "report":
-        print(f"wrote {report(a.root)}")
+        try:
+            print(f"wrote {report(a.root)}")
+        except (ValueError, OSError) as e:
+            print(f"experiments.figures: error: {e}", file=sys.stderr)
+            return 1
         return 0
     envs = ENVS if a.env == "all" else tuple(x for x in a.env.split(",") if x)
     bad = [e for e in envs if e not in ENVS]
@@ -382,7 +400,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as e:
         print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
-    except ValueError as e:
+    except (ValueError, OSError) as e:
         print(f"experiments.figures: error: {e}", file=sys.stderr)
         return 1
     return 0

@@ -45,8 +45,13 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
     if seeds is not None:
         abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct((seeds,) + a.shape[1:], a.dtype), abstract)
-    out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                    meta=ocp.args.JsonRestore()))
+    try:
+        out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                        meta=ocp.args.JsonRestore()))
+    except (KeyError, ValueError, TypeError, OSError) as e:  # a damaged or foreign step folder
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"checkpoint step {step} in {str(mgr.directory)!r} cannot be read ({first}); "
+                         "delete that step folder to fall back to an earlier one") from None
     state = out["state"]
     # orbax reads host-saved arrays back at whatever shape they were written: check them here
     want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])

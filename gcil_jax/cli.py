@@ -291,18 +291,19 @@ def _train_config(a: argparse.Namespace) -> Config:
     cfg = dataclasses.replace(base, **over)
     if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != v for k, v in schedule_preset(cfg.schedule, cfg.env).items()):
         cfg = dataclasses.replace(cfg, schedule="custom")
+    if cfg.demos and not cfg.uses_demos:
+        raise ValueError(f"--algo {cfg.algo} learns without demonstrations: drop --demos (or pick "
+                         "goalgail, gail, bc or bc_her)")
     return cfg.validate()
 
 
 def cmd_train(a) -> int:
-    from gcil_jax.driver import run
+    from gcil_jax.driver import load_run_config, run
 
     if a.resume:
-        path = os.path.join(a.resume, "config.json")
-        if not os.path.exists(path):
+        if not os.path.exists(os.path.join(a.resume, "config.json")):
             raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
-        with open(path) as f:
-            cfg = Config.from_dict(json.load(f))
+        cfg = load_run_config(a.resume)
         if a.total_steps is not None and a.total_steps != cfg.total_steps:
             if cfg.lr_decay != "none":
                 print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
@@ -356,8 +357,10 @@ def _int_list(s: str, flag: str) -> list[int]:
         v = [int(x) for x in s.split(",") if x]
     except ValueError:
         raise ValueError(f"{flag} must be comma-separated integers, got {s!r}") from None
-    if not v or min(v) < 1:
-        raise ValueError(f"{flag} must be >= 1")
+    if not v:
+        raise ValueError(f"{flag} must list at least one integer, got {s!r}")
+    if min(v) < 1:
+        raise ValueError(f"{flag} must be >= 1, got {s!r}")
     return v
 
 
@@ -379,8 +382,8 @@ def cmd_bench(a) -> int:
 
     algos = [x for x in a.algo.split(",") if x]
     bad = [x for x in algos if x not in ALGOS]
-    if bad:
-        raise ValueError(f"unknown algo {bad[0]!r}; choose from {', '.join(ALGOS)}")
+    if bad or not algos:
+        raise ValueError(f"unknown algo {(bad or [a.algo])[0]!r}; choose from {', '.join(ALGOS)}")
     scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
     bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles, scale,
                flops=not a.no_flops, devices=a.devices)
@@ -391,6 +394,8 @@ def cmd_plot(a) -> int:
     from gcil_jax import plots
 
     out = a.out or os.path.join(a.run_dir, f"{a.what}_map.png" if a.what != "curve" else "coverage.png")
+    if os.path.isdir(out):
+        raise ValueError(f"--out {out!r} is a folder; give a file name such as {os.path.join(out, a.what + '.png')}")
     path = {"coverage": plots.plot_coverage_map, "disc": plots.plot_disc_map,
             "curve": plots.plot_curve_from_run}[a.what](a.run_dir, out, goal=a.goal, seed_index=a.seed_index)
     print(f"wrote {path}")
@@ -416,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment}[a.cmd](a)
-    except (ValueError, DemoFileError, TrainingError, FileNotFoundError) as e:
+    except (ValueError, DemoFileError, TrainingError, OSError) as e:  # OSError: unreadable / unwritable paths
         print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

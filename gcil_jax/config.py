@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from typing import Any
 
 ALGOS = ("goalgail", "gail", "her", "bc", "bc_her")
@@ -242,6 +243,8 @@ class Config:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Config":
+        if not isinstance(d, dict):
+            raise ValueError(f"a config must be a JSON object of fields, got {type(d).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -249,13 +252,37 @@ class Config:
         # a run saved before a field existed behaved as these values, whatever today's default
         d = {**{k: v for k, v in LEGACY.items() if k not in d}, **d}
         for k in ("hidden", "disc_hidden"):
-            if k in d:
+            if isinstance(d.get(k), list):
                 d[k] = tuple(d[k])
-        return cls(**d)
+        return cls(**d)._check_types()
+
+    def _check_types(self) -> "Config":
+        """Each field has its default's type (a saved or hand-written config.json may not);
+        every number is finite."""
+        for f in dataclasses.fields(self):
+            v, d = getattr(self, f.name), f.default
+            if v is None and "None" in str(f.type):
+                continue
+            if isinstance(d, bool):
+                ok, what = isinstance(v, bool), "true or false"
+            elif isinstance(d, int):
+                ok, what = isinstance(v, int) and not isinstance(v, bool), "an integer"
+            elif isinstance(d, tuple):
+                ok = isinstance(v, tuple) and all(isinstance(h, int) and not isinstance(h, bool) for h in v)
+                what = "a list of integers"
+            elif isinstance(d, str) or f.name == "demos":
+                ok, what = isinstance(v, str), "a string"
+            else:  # float fields (some default to None)
+                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                what = "a finite number"
+            if not ok:
+                raise ValueError(f"{f.name.replace('_', '-')} must be {what}, got {v!r}")
+        return self
 
     def validate(self) -> "Config":
         from envs import REGISTRY
 
+        self._check_types()
         if self.env not in REGISTRY:
             raise ValueError(f"unknown env {self.env!r}; choose from {', '.join(sorted(REGISTRY))}")
         if self.algo not in ALGOS:

@@ -130,6 +130,9 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
     name = str(data["env"])
     if name != env.name:
         raise DemoFileError(f"demo file {path!r} is for env {name!r}, not {env.name!r}")
+    if "version" in data and (np.ndim(data["version"]) != 0 or not np.issubdtype(np.asarray(data["version"]).dtype,
+                                                                                  np.integer)):
+        raise DemoFileError(f"demo key 'version' must be one integer, got {np.asarray(data['version']).tolist()!r}")
     if "version" in data and int(data["version"]) != env.version:
         raise DemoFileError(f"demo file {path!r} is for {env.name} version {int(data['version'])}, "
                             f"this is version {env.version}{getattr(env, 'VERSION_NOTE', '')}")

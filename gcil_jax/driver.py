@@ -78,11 +78,27 @@ def _as_f32(a: np.ndarray) -> np.ndarray:
     return a.astype(np.float32) if np.issubdtype(a.dtype, np.floating) else a
 
 
-def _read_rows(path: str) -> list[dict]:
+ROW_KEYS = ("iteration", "env_steps", "coverage")
+
+
+def read_rows(path: str) -> list[dict]:
+    """A run's ``metrics.jsonl``: one JSON object per evaluated iteration (none if the file
+    is absent); ``ValueError`` naming the line for anything else."""
     if not os.path.exists(path):
         return []
+    rows = []
     with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+        for i, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise ValueError(f"{path}, line {i}: not JSON ({e})") from None
+            if not isinstance(r, dict) or any(k not in r for k in ROW_KEYS):
+                raise ValueError(f"{path}, line {i}: not a metrics row (needs {', '.join(ROW_KEYS)})")
+            rows.append(r)
+    return rows
 
 
 def _write_rows(out: str, rows: list[dict]) -> None:
@@ -112,20 +128,23 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     """
     cfg.validate()
     train_lib.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
-    os.makedirs(out, exist_ok=True)
     cfg_path = os.path.join(out, "config.json")
     ckpt_dir = os.path.join(out, "checkpoints")
+    old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
     if resume:
         if not os.path.exists(cfg_path):
             raise TrainingError(f"cannot resume: {out!r} has no config.json")
-    elif os.path.isdir(ckpt_dir) and os.listdir(ckpt_dir):
-        if not overwrite:
-            raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
-                                "replace it with --overwrite, or give another --out")
+    elif old_run and not overwrite:
+        raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
+                            "replace it with --overwrite, or give another --out")
+    # the task, the demos (a bad demo file fails here) and the program, before anything in
+    # ``out`` is deleted or rewritten
+    env, demos, fns = build(cfg)
+    os.makedirs(out, exist_ok=True)
+    if old_run and not resume:
         shutil.rmtree(ckpt_dir)
     with open(cfg_path, "w") as f:
         f.write(cfg.to_json())
-    env, demos, fns = build(cfg)
     full_iters = train_lib.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
     mgr = ckpt.manager(ckpt_dir)
@@ -138,7 +157,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         if ckpt.latest_step(mgr) is None:
             raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
         learner, meta = ckpt.restore(mgr, learner, seeds=cfg.seeds)
-        rows = [r for r in _read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
+        rows = [r for r in read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
         _write_rows(out, rows)
         log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
             f"({int(np.asarray(learner.env_steps)[0])} env steps)")
@@ -318,8 +337,11 @@ def load_run_config(run_dir: str) -> Config:
     cfg_path = os.path.join(run_dir, "config.json")
     if not os.path.exists(cfg_path):
         raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
-    with open(cfg_path) as f:
-        return Config.from_dict(json.load(f))
+    try:
+        with open(cfg_path) as f:
+            return Config.from_dict(json.load(f))
+    except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as e:
+        raise TrainingError(f"{cfg_path!r} is not a gcil-jax config: {e}") from None
 
 
 def restore_run(run_dir: str, **overrides):

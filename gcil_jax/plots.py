@@ -126,13 +126,14 @@ def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -
 
 
 def plot_curve_from_run(run_dir: str, out: str, **_) -> str:
-    import json
     import os
+
+    from gcil_jax.driver import read_rows
 
     path = os.path.join(run_dir, "metrics.jsonl")
     if not os.path.exists(path):
         raise ValueError(f"{run_dir!r} has no metrics.jsonl")
-    rows = [json.loads(x) for x in open(path) if x.strip()]
+    rows = read_rows(path)
     if not rows:
         raise ValueError(f"{run_dir!r} has no finished iteration yet (metrics.jsonl is empty)")
     coverage_curve(rows, out)

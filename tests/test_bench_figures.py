@@ -176,7 +176,7 @@ def test_identical_run_is_found_in_sibling_figures_and_prefers_complete_ones(tmp
         d = tmp_path / fig / "runs" / label
         d.mkdir(parents=True)
         (d / "config.json").write_text(c.to_json())
-        (d / "metrics.jsonl").write_text("".join(json.dumps({"iteration": i + 1}) + "\n" for i in range(iters)))
+        (d / "metrics.jsonl").write_text("".join(json.dumps({"iteration": i + 1, "env_steps": 100 * (i + 1), "coverage": 0.0}) + "\n" for i in range(iters)))
         return str(d)
 
     out = str(tmp_path / "figB")

@@ -44,6 +44,8 @@ def _rewrite(src, dst, **changes):
     (dict(states=None), "lacks key 'states'"),
     (dict(env=np.asarray("block_pusher")), "is for env 'block_pusher'"),
     (dict(version=np.asarray(7)), "version 7"),
+    (dict(version=np.asarray([1, 2])), "'version' must be one integer"),
+    (dict(version=np.asarray("abc")), "'version' must be one integer"),
     (dict(states=np.zeros((20, 10, 2), np.float32)), "'states' has shape"),
     (dict(goals=np.zeros((20, 3), np.float32)), "'goals' has shape"),
     (dict(lengths=np.full(20, 0)), "'lengths' must lie in"),
@@ -178,6 +180,49 @@ def test_more_cli_errors_are_one_line(tmp_path, capsys):
         assert msg in err and "Traceback" not in err, (argv, err)
 
 
+def _bad_run_dir(root, name, config=None, metrics=None, checkpoint=False):
+    from gcil_jax.config import Config
+
+    d = root / name
+    d.mkdir()
+    (d / "config.json").write_text(Config(algo="bc", n_demos=2).to_json() if config is None else config)
+    if metrics is not None:
+        (d / "metrics.jsonl").write_text(metrics)
+    if checkpoint:  # a step folder orbax cannot read
+        (d / "checkpoints" / "1").mkdir(parents=True)
+        (d / "checkpoints" / "1" / "junk").write_text("x")
+    return str(d)
+
+
+def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
+    """Hand-edited or damaged run folders, demo files and output paths: exit 1, one message."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    row = '{"iteration": 1, "env_steps": 10, "coverage": 0.5}\n'
+    cases = [
+        (["train", "--resume", _bad_run_dir(tmp_path, "list", "[]")], "must be a JSON object"),
+        (["eval", _bad_run_dir(tmp_path, "type", '{"seeds": "x"}')], "seeds must be an integer"),
+        (["train", "--resume", _bad_run_dir(tmp_path, "hidden", '{"hidden": 5}')], "hidden must be a list of integers"),
+        (["train", "--resume", _bad_run_dir(tmp_path, "json", "{bad")], "config.json' is not a gcil-jax config"),
+        (["plot", "coverage", _bad_run_dir(tmp_path, "nan", '{"delta": NaN}')], "delta must be a finite number"),
+        (["eval", _bad_run_dir(tmp_path, "ckpt", checkpoint=True)], "cannot be read"),
+        (["plot", "curve", _bad_run_dir(tmp_path, "rows", metrics='{"a": 1}\n')], "line 1: not a metrics row"),
+        (["plot", "curve", _bad_run_dir(tmp_path, "rows2", metrics=row + "1\n")], "line 2: not a metrics row"),
+        (["plot", "curve", _bad_run_dir(tmp_path, "ok", metrics=row), "--out", str(tmp_path)], "is a folder"),
+        (["train", "--algo", "her", "--demos", str(a_file)], "learns without demonstrations"),
+        (["train", "--algo", "her", "--out", str(a_file / "sub")], "Not a directory"),
+        (["demos", "--n", "2", "--out", str(tmp_path)], "Is a directory"),
+        (["bench", "--algo", ","], "unknown algo ','"),
+        (["bench", "--seeds", ""], "--seeds must list at least one integer"),
+        (["experiment", "report", "--root", str(tmp_path / "none")], "no figure summaries"),
+    ]
+    for argv, msg in cases:
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc == 1 and msg in err and "Traceback" not in err and err.strip().count("\n") == 0, (argv, rc, err)
+    assert not (tmp_path / "docs").exists()
+
+
 def test_help_explains_every_flag():
     r = _cli("train", "--help")
     assert r.returncode == 0
@@ -223,6 +268,13 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "already holds a run" in err and "--overwrite" in err and "Traceback" not in err
     assert (out / "config.json").read_text() == cfg_text
+    # --overwrite with a demo file that turns out bad: refused before anything is deleted
+    (tmp_path / "bad.npz").write_bytes(b"not a demo file")
+    ckpts = sorted(p.name for p in (out / "checkpoints").iterdir())
+    assert main(args + ["--total-steps", "1200", "--overwrite", "--demos", str(tmp_path / "bad.npz")]) == 1
+    assert "Traceback" not in capsys.readouterr().err
+    assert (out / "config.json").read_text() == cfg_text
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ckpts
     assert main(args + ["--total-steps", "1200", "--overwrite"]) == 0
     rows = (out / "metrics.jsonl").read_text().splitlines()
     assert len(rows) == 1 and json.loads(rows[0])["env_steps"] == 1200
