@@ -70,6 +70,38 @@ def build(cfg: Config):
     return env, demos, fns
 
 
+def memory_limit() -> int | None:
+    """Bytes the learner may use: the accelerator's memory, or this machine's RAM on a CPU
+    (None where neither can be read)."""
+    dev = jax.local_devices()[0]
+    if dev.platform != "cpu":
+        stats = dev.memory_stats() or {}
+        return stats.get("bytes_limit")
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_buffer_fits(cfg: Config, env) -> None:
+    """Refuse a replay buffer larger than the memory it would live in, before allocating it."""
+    if not cfg.uses_env:
+        return
+    shapes = jax.eval_shape(lambda: rb.init(train_lib.buffer_capacity(cfg, env), env.horizon, env.obs_dim,
+                                            env.goal_dim, env.act_dim))
+    per_seed = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+    total = per_seed * train_lib.padded_seeds(cfg)
+    cpu = jax.local_devices()[0].platform == "cpu"
+    # CPU devices share the RAM; an accelerator holds its share of the seeds in its own memory
+    need = total if cpu else total // len(train_lib.seed_devices(cfg))
+    limit = memory_limit()
+    if limit is not None and need > limit:
+        raise TrainingError(f"the replay buffer ({train_lib.buffer_capacity(cfg, env):,} episodes x "
+                            f"{env.horizon + 1} steps per seed) needs {need / 2**30:.1f} GiB, more than the "
+                            f"{limit / 2**30:.1f} GiB of {'RAM' if cpu else 'memory per device'} here: "
+                            "lower --buffer-episodes (or --seeds)")
+
+
 def _seed_ids(cfg: Config):
     return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
 
@@ -139,6 +171,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                             "replace it with --overwrite, or give another --out")
     # the task, the demos (a bad demo file fails here) and the program, before anything in
     # ``out`` is deleted or rewritten
+    check_buffer_fits(cfg, make_env(cfg))
     env, demos, fns = build(cfg)
     os.makedirs(out, exist_ok=True)
     if old_run and not resume:
