@@ -276,8 +276,13 @@ def main(argv=None):
         variants = variant_configs(a.variants, base)
     except ValueError as e:
         p.error(str(e))
-    os.makedirs(a.out, exist_ok=True)
-    results = run_variants(variants, a.out)
+    from gcil_jax.driver import TrainingError
+
+    try:
+        os.makedirs(a.out, exist_ok=True)
+        results = run_variants(variants, a.out)
+    except (TrainingError, ValueError, OSError) as e:
+        p.exit(1, f"experiments.compare: error: {e}\n")
     write(results, a.out, a.title or f"{a.env}, {a.schedule} schedule", env=a.env, reference=not a.no_reference)
     print(f"wrote {a.out}/curves.csv and curves.png")
 

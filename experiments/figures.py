@@ -40,6 +40,7 @@ from experiments.compare import write
 from gcil_jax.bench import machine as bench_machine
 from gcil_jax.config import Config, with_schedule
 from gcil_jax.demos import SUBOPTIMAL
+from gcil_jax.driver import TrainingError
 
 FIGURES = ("fig3", "fig4", "fig5", "fig2", "fig6", "disc_inputs")
 ENVS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")
@@ -371,7 +372,7 @@ def main(argv=None) -> int:
     if a.name == "report":
         try:
             print(f"wrote {report(a.root)}")
-        except (ValueError, OSError) as e:
+        except (ValueError, OSError, TrainingError) as e:
             print(f"experiments.figures: error: {e}", file=sys.stderr)
             return 1
         return 0
@@ -400,7 +401,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as e:
         print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, TrainingError) as e:
         print(f"experiments.figures: error: {e}", file=sys.stderr)
         return 1
     return 0

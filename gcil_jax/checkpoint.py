@@ -50,8 +50,9 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
                                                         meta=ocp.args.JsonRestore()))
     except (KeyError, ValueError, TypeError, OSError) as e:  # a damaged or foreign step folder
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ValueError(f"checkpoint step {step} in {str(mgr.directory)!r} cannot be read ({first}); "
-                         "delete that step folder to fall back to an earlier one") from None
+        raise ValueError(f"checkpoint step {step} in {str(mgr.directory)!r} cannot be read: {type(e).__name__}: "
+                         f"{first} (a damaged step: remove its folder to resume from the one before; every step "
+                         "failing alike: saved by an incompatible gcil-jax version)") from None
     state = out["state"]
     # orbax reads host-saved arrays back at whatever shape they were written: check them here
     want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])

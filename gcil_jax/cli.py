@@ -210,7 +210,7 @@ def parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
-    m.add_argument("--walls", choices=("refuse", "slide"), default=Config().walls,
+    m.add_argument("--walls", choices=("refuse", "slide"), default=None,
                    help=f"four_rooms: the wall model (as for train; default {Config().walls})")
     m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=Config().pusher_dynamics,
                    help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
@@ -336,8 +336,10 @@ def cmd_demos(a) -> int:
     import envs
     from gcil_jax import demos as dm
 
+    if a.walls is not None and a.env != "four_rooms":
+        raise ValueError(f"--walls is a four_rooms option, not one of {a.env}")
     env = envs.make(a.env, **({"dynamics": a.pusher_dynamics} if a.env == "block_pusher" else
-                              {"walls": a.walls} if a.env == "four_rooms" else {}))
+                              {"walls": a.walls or Config().walls} if a.env == "four_rooms" else {}))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig
@@ -367,6 +369,9 @@ def _int_list(s: str, flag: str) -> list[int]:
 def cmd_bench(a) -> int:
     from gcil_jax import bench
 
+    if a.out and os.path.splitext(a.out)[1].lower() == ".md":
+        raise ValueError(f"--out {a.out!r}: give the JSON file (e.g. {os.path.splitext(a.out)[0]}.json); "
+                         "its Markdown twin is written beside it")
     names = _env_names() if a.env == "all" else [x for x in a.env.split(",") if x]
     bad = [x for x in names if x not in _env_names()]
     if bad or not names:

@@ -169,18 +169,13 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     elif old_run and not overwrite:
         raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
                             "replace it with --overwrite, or give another --out")
-    # the task, the demos (a bad demo file fails here) and the program, before anything in
-    # ``out`` is deleted or rewritten
+    # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
+    # all come before anything in ``out`` is deleted or rewritten
     check_buffer_fits(cfg, make_env(cfg))
     env, demos, fns = build(cfg)
-    os.makedirs(out, exist_ok=True)
-    if old_run and not resume:
-        shutil.rmtree(ckpt_dir)
-    with open(cfg_path, "w") as f:
-        f.write(cfg.to_json())
     full_iters = train_lib.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
-    mgr = ckpt.manager(ckpt_dir)
+    mgr = ckpt.manager(ckpt_dir) if resume else None
 
     learner = fns.init(_seed_ids(cfg))
     n_dev = len(train_lib.seed_devices(cfg))
@@ -198,10 +193,6 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
             log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
                 f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
                 f"run (pass --devices {meta['devices']} to keep the split)")
-    else:
-        for name in ("metrics.jsonl", "metrics.csv"):
-            if os.path.exists(os.path.join(out, name)):
-                os.remove(os.path.join(out, name))
     if cfg.uses_env:
         b = learner.buffer
         log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
@@ -214,6 +205,16 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     compile_s = time.perf_counter() - t0
     log(f"compiled chunk in {compile_s:.1f} s ({cfg.cycles_per_chunk} cycles x {cfg.updates_per_cycle} updates, "
         f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} on {n_dev} device{'s' if n_dev > 1 else ''})")
+    os.makedirs(out, exist_ok=True)
+    if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
+        if old_run:
+            shutil.rmtree(ckpt_dir)
+        for name in ("metrics.jsonl", "metrics.csv"):
+            if os.path.exists(os.path.join(out, name)):
+                os.remove(os.path.join(out, name))
+        mgr = ckpt.manager(ckpt_dir)
+    with open(cfg_path, "w") as f:
+        f.write(cfg.to_json())
 
     writer = None
     if tensorboard:

@@ -213,6 +213,8 @@ def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
         (["train", "--algo", "her", "--out", str(a_file / "sub")], "Not a directory"),
         (["demos", "--n", "2", "--out", str(tmp_path)], "Is a directory"),
         (["bench", "--algo", ","], "unknown algo ','"),
+        (["bench", "--env-steps", "--out", str(tmp_path / "t.md")], "give the JSON file"),
+        (["demos", "--env", "block_pusher", "--walls", "refuse"], "--walls is a four_rooms option"),
         (["train", "--algo", "her", "--buffer-episodes", "1000000000", "--out", str(tmp_path / "big")],
          "lower --buffer-episodes"),
         (["bench", "--seeds", ""], "--seeds must list at least one integer"),
