@@ -212,7 +212,7 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
     m.add_argument("--walls", choices=("refuse", "slide"), default=None,
                    help=f"four_rooms: the wall model (as for train; default {Config().walls})")
-    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=Config().pusher_dynamics,
+    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
                    help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
     m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
@@ -338,7 +338,9 @@ def cmd_demos(a) -> int:
 
     if a.walls is not None and a.env != "four_rooms":
         raise ValueError(f"--walls is a four_rooms option, not one of {a.env}")
-    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics} if a.env == "block_pusher" else
+    if a.pusher_dynamics is not None and a.env != "block_pusher":
+        raise ValueError(f"--pusher-dynamics is a block_pusher option, not one of {a.env}")
+    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics or Config().pusher_dynamics} if a.env == "block_pusher" else
                               {"walls": a.walls or Config().walls} if a.env == "four_rooms" else {}))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e

@@ -215,6 +215,7 @@ def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
         (["bench", "--algo", ","], "unknown algo ','"),
         (["bench", "--env-steps", "--out", str(tmp_path / "t.md")], "give the JSON file"),
         (["demos", "--env", "block_pusher", "--walls", "refuse"], "--walls is a four_rooms option"),
+        (["demos", "--pusher-dynamics", "light"], "--pusher-dynamics is a block_pusher option"),
         (["train", "--algo", "her", "--buffer-episodes", "1000000000", "--out", str(tmp_path / "big")],
          "lower --buffer-episodes"),
         (["bench", "--seeds", ""], "--seeds must list at least one integer"),
