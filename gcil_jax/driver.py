@@ -63,8 +63,8 @@ def load_demos(cfg: Config, env):
     return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
 
 
-def build(cfg: Config):
-    env = make_env(cfg)
+def build(cfg: Config, env=None):
+    env = make_env(cfg) if env is None else env
     demos = load_demos(cfg, env)
     fns = make_train(cfg, env, demos)
     return env, demos, fns
@@ -171,8 +171,9 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                             "replace it with --overwrite, or give another --out")
     # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
     # all come before anything in ``out`` is deleted or rewritten
-    check_buffer_fits(cfg, make_env(cfg))
-    env, demos, fns = build(cfg)
+    env = make_env(cfg)
+    check_buffer_fits(cfg, env)
+    env, demos, fns = build(cfg, env)
     full_iters = train_lib.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
     mgr = ckpt.manager(ckpt_dir) if resume else None
