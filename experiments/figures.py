@@ -40,7 +40,7 @@ from experiments.compare import write
 from gcil_jax.bench import machine as bench_machine
 from gcil_jax.config import Config, with_schedule
 from gcil_jax.demos import SUBOPTIMAL
-from gcil_jax.driver import TrainingError
+from gcil_jax.driver import TrainingError, read_rows
 
 FIGURES = ("fig3", "fig4", "fig5", "fig2", "fig6", "disc_inputs")
 ENVS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")
@@ -78,12 +78,6 @@ def variants(name: str, env: str) -> list[tuple[str, dict]]:
     raise ValueError(f"unknown figure {name!r}; choose from {', '.join(FIGURES)}")
 
 
-def _rows(path: str) -> list[dict]:
-    from gcil_jax.driver import read_rows
-
-    return read_rows(path)
-
-
 def _same_config(run_dir: str, cfg: Config) -> bool:
     path = os.path.join(run_dir, "config.json")
     try:
@@ -108,7 +102,7 @@ def identical_run(out: str, cfg: Config) -> str | None:
             d = os.path.join(runs, label)
             if _same_config(d, cfg):
                 n = _n_iters(cfg) if n is None else n
-                rows = _rows(os.path.join(d, "metrics.jsonl"))
+                rows = read_rows(os.path.join(d, "metrics.jsonl"))
                 found.append((not (rows and rows[-1].get("iteration", 0) >= n), d))
     return min(found, key=lambda x: x[0])[1] if found else None
 
@@ -127,7 +121,7 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
 
     n_iters = _n_iters(cfg)
     same = _same_config(run_dir, cfg)
-    rows = _rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
+    rows = read_rows(os.path.join(run_dir, "metrics.jsonl")) if same else []
     if rows and rows[-1]["iteration"] >= n_iters:
         log(f"  {os.path.relpath(run_dir)}: complete, reused")
         return rows

@@ -89,8 +89,7 @@ def check_buffer_fits(cfg: Config, env) -> None:
         return
     shapes = jax.eval_shape(lambda: rb.init(train_lib.buffer_capacity(cfg, env), env.horizon, env.obs_dim,
                                             env.goal_dim, env.act_dim))
-    per_seed = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
-    total = per_seed * train_lib.padded_seeds(cfg)
+    total = rb.nbytes(shapes) * train_lib.padded_seeds(cfg)
     cpu = jax.local_devices()[0].platform == "cpu"
     # CPU devices share the RAM; an accelerator holds its share of the seeds in its own memory
     need = total if cpu else total // len(train_lib.seed_devices(cfg))
@@ -198,7 +197,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         b = learner.buffer
         log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
             f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
-            + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {len(train_lib.seed_devices(cfg))} devices"
+            + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {n_dev} devices"
                if b.obs.shape[0] > cfg.seeds else ""))
 
     t0 = time.perf_counter()
