@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The prepared device check for issue 4 (GPU numbers), sized for one `run` call of the device
-# tool (at most 10 minutes; a session has 15 minutes of device time in all).
+# The prepared device check for the GPU numbers, sized for one `run` call of the device tool
+# (at most 10 minutes per call; 15 minutes of device time in all).
 #
 #   bash benchmarks/fetch_gpu_wheels.sh          # here, once: the wheels the GPU image lacks
 #   device run, carry [".whl"], timeout_s 560:   bash benchmarks/gpu_check.sh
@@ -35,16 +35,16 @@ step() {  # step NAME TIMEOUT CMD...: run with a timeout, keep its log, never st
 # (at most 8 files come back from $OUT: the 3 logs, 2 JSON + 2 Markdown tables, 1 metrics file)
 nvidia-smi -L 2>/dev/null
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
-# 1. The environments alone, both backends, N = 1 / 64 / 512 (issue 4's first acceptance item).
+# 1. The environments alone, both backends, N = 1 / 64 / 512.
 step env_steps "$T1" $G bench --env-steps --env all --physics mjx,mujoco --n-envs "$NS" --repeats 1 \
   --out "$OUT/env_steps_gpu.json"
 # 2. The fused learner at the authors' batch and networks, vmapped seeds, and the env scaling curve.
-step learner "$T2" $G bench --env four_rooms --algo goalgail,her --seeds "$SEEDS" --schedule paper \
+step learner "$T2" $G bench --env four_rooms --algo goalgail,her --seeds "$SEEDS" --recipe paper \
   --cycles "$CYC" --repeats 2 --scale-envs "$SCALE" --out "$OUT/bench_gpu.json"
 # 3. Training on MJX inside the fused loop: Block Pusher goalGAIL, 3 seeds vmapped, 5k env steps
 #    (10k updates per seed) per iteration, so a timeout still leaves metrics rows.
-step train_bp "$T3" $G train --env block_pusher --physics mjx --schedule paper --algo goalgail \
-  --expert-replay --train-success exact --expert-relabel-p 0.8 --seeds 3 --total-steps "$STEPS" \
+step train_bp "$T3" $G train --env block_pusher --physics mjx --algo goalgail \
+  --seeds 3 --total-steps "$STEPS" \
   --cycles-per-chunk "$CPC" --chunks-per-iter "$CPI" --no-progress --out "$OUT/run_bp"
 cp "$OUT/run_bp/metrics.jsonl" "$OUT/train_bp_metrics.jsonl" 2>/dev/null
 rm -rf "$OUT/run_bp"   # checkpoints are too big to come back

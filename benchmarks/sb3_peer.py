@@ -107,10 +107,10 @@ def run_sb3(target: float, budget_s: float, eval_every: int, seed: int) -> dict:
 
 def run_gcil(target: float, budget_s: float, seed: int) -> dict:
     from gcil_jax.bench import bench_one
-    from gcil_jax.config import Config, with_schedule
+    from gcil_jax.recipes import resolve
     from gcil_jax.driver import run
 
-    cfg = with_schedule(Config(algo="her", seed=seed, total_steps=20_000_000), "fast").validate()
+    cfg = resolve("four_rooms", "fast", ({"algo": "her", "seed": seed, "total_steps": 20_000_000},))
     b = bench_one(dataclasses.replace(cfg, cycles_per_chunk=5), repeats=3, flops=False)
     curve = []
 

@@ -15,7 +15,7 @@ moves only while pushed.
 * T = 100, discount 0.99.
 
 Two dynamics (``dynamics=``, CLI ``--pusher-dynamics``); ``"authors"`` is the default,
-``"light"`` was until session 11 (its runs' config.json lack the field and load as light):
+``"light"`` was the default before 2026-12-15 (runs whose config.json lacks the field load as light):
 
 * ``"light"`` (``block_pusher.xml``): agent mass 1, servo kp 400 / kv 40, block mass 1
   with damping 20.  In free space a full action moves the agent about 0.13 of its 0.2 target

@@ -4,13 +4,11 @@ seeds, against env steps, with the authors' logged curves where they exist.
     python -m experiments.compare --out results/fig3 --seeds 3 --total-steps 600000 \\
         goalgail:algo=goalgail her:algo=her gail:algo=gail
 
-    # Block Pusher, the authors' settings (--env picks the task and its schedule preset; the
-    # block's dynamics default to the authors', add pusher_dynamics=light for the older model)
-    python -m experiments.compare --env block_pusher --schedule paper --seeds 3 \\
-        --total-steps 650000 --out results/block_pusher_paper3 \\
-        goalgail:algo=goalgail,expert_replay=true,train_success=exact,expert_relabel_p=0.8 \\
-        gail:algo=gail,expert_replay=true,train_success=exact,expert_relabel_p=0.8 \\
-        her:algo=her,train_success=exact
+    # Block Pusher on its tuned recipe (--env picks the task, --recipe one of its recipes;
+    # each variant gets the recipe's settings for its method)
+    python -m experiments.compare --env block_pusher --recipe tuned --seeds 3 \\
+        --total-steps 650000 --out results/block_pusher_3seeds \\
+        goalgail:algo=goalgail gail:algo=gail her:algo=her
 
 Each positional argument is ``LABEL:key=value,key=value`` (Config fields).  Writes
 ``runs/LABEL/`` (full run directories), ``curves.csv`` and ``curves.png``.
@@ -29,9 +27,9 @@ import time
 import numpy as np
 
 from gcil_jax.config import Config
+from gcil_jax.methods import METHODS
 
 REF_DIR = os.path.join(os.path.dirname(__file__), "reference")
-REF_MODES = {"goalgail": "gail_her", "gail": "gail", "her": "her"}
 
 
 # The authors' logged runs per task: folder under experiments/reference, env steps per outer
@@ -82,7 +80,7 @@ def parse_variant(spec: str) -> tuple[str, dict]:
         k, _, v = item.partition("=")
         if k not in fields:
             raise ValueError(f"unknown config field {k!r} in {spec!r}")
-        if k in ("env", "schedule", "seeds", "total_steps"):
+        if k in ("env", "recipe", "recipe_version", "seeds", "total_steps"):
             raise ValueError(f"{k!r} in {spec!r}: give it once for all variants (--{k.replace('_', '-')})")
         try:
             kw[k] = _parse_value(fields[k], v)
@@ -92,12 +90,16 @@ def parse_variant(spec: str) -> tuple[str, dict]:
 
 
 def variant_configs(specs: list[str], base: Config) -> list[tuple[str, Config]]:
-    """Every ``LABEL:key=value,...`` as a validated config on top of ``base`` (ValueError otherwise)."""
+    """Every ``LABEL:key=value,...`` as a validated config: ``base``'s recipe for the variant's
+    method with ``base``'s seeds and budget, then the variant's fields (ValueError otherwise)."""
+    from gcil_jax import recipes
+
     out = []
     for spec in specs:
         label, kw = parse_variant(spec)
         try:
-            out.append((label, dataclasses.replace(base, **kw).validate()))
+            budget = dict(seeds=base.seeds, total_steps=base.total_steps)
+            out.append((label, recipes.resolve(base.env, base.recipe, (budget, kw))))
         except (TypeError, ValueError) as e:
             raise ValueError(f"variant {label!r}: {e}") from None
     return out
@@ -196,9 +198,9 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
             if has.any():
                 ax.plot(x[has], [r[name] for r in rows if name in r], color=c, lw=1, ls="-.",
                         label=f"{label}: {_metric_label(name)}")
-        algo = label.split("_")[0] if label.split("_")[0] in REF_MODES else label
-        if algo in REF_MODES and REF_MODES[algo] in refs:
-            rx, rm, rs = refs[REF_MODES[algo]]
+        method = METHODS.get(label) or METHODS.get(label.split("_")[0])  # labels like goalgail_ssg
+        if method is not None and method.authors_log in refs:
+            rx, rm, rs = refs[method.authors_log]
             keep = rx <= x.max() * 1.05
             best = REF_TASKS[env][2]
             ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--",
@@ -231,8 +233,7 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--total-steps", type=int, default=600_000)
     p.add_argument("--env", default="four_rooms", help="task every variant trains on (default four_rooms)")
-    p.add_argument("--schedule", choices=("fast", "paper", "tuned"), default="fast",
-                   help="schedule preset, for --env's task (default fast)")
+    p.add_argument("--recipe", default=None, help="the task's recipe (default: its experiments recipe, fast)")
     p.add_argument("--title", default="")
     p.add_argument("--no-reference", action="store_true")
     a = p.parse_args(argv)
@@ -268,11 +269,10 @@ def main(argv=None):
         write(results, a.out, a.title or env, env=env, reference=not a.no_reference)
         print(f"wrote {a.out}/curves.csv and curves.png")
         return
-    from gcil_jax.config import with_schedule
+    from gcil_jax import recipes
 
     try:  # every variant valid before the first one trains
-        base = dataclasses.replace(with_schedule(Config(env=a.env), a.schedule), seeds=a.seeds,
-                                   total_steps=a.total_steps).validate()
+        base = recipes.resolve(a.env, a.recipe, (dict(seeds=a.seeds, total_steps=a.total_steps),), purpose="experiments")
         variants = variant_configs(a.variants, base)
     except ValueError as e:
         p.error(str(e))
@@ -283,7 +283,7 @@ def main(argv=None):
         results = run_variants(variants, a.out)
     except (TrainingError, ValueError, OSError) as e:
         p.exit(1, f"experiments.compare: error: {e}\n")
-    write(results, a.out, a.title or f"{a.env}, {a.schedule} schedule", env=a.env, reference=not a.no_reference)
+    write(results, a.out, a.title or f"{a.env}, {base.recipe} recipe", env=a.env, reference=not a.no_reference)
     print(f"wrote {a.out}/curves.csv and curves.png")
 
 

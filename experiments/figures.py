@@ -38,7 +38,8 @@ import numpy as np
 
 from experiments.compare import write
 from gcil_jax.bench import machine as bench_machine
-from gcil_jax.config import Config, with_schedule
+from gcil_jax import recipes
+from gcil_jax.config import Config
 from gcil_jax.demos import SUBOPTIMAL
 from gcil_jax.driver import TrainingError, read_rows
 
@@ -81,7 +82,8 @@ def variants(name: str, env: str) -> list[tuple[str, dict]]:
 def _same_config(run_dir: str, cfg: Config) -> bool:
     path = os.path.join(run_dir, "config.json")
     try:
-        return Config.from_dict(json.load(open(path))) == cfg
+        same = lambda c: dataclasses.replace(c, recipe="", recipe_version=0)  # noqa: E731  (the fields decide)
+        return same(Config.from_dict(json.load(open(path)))) == same(cfg)
     except (OSError, ValueError, TypeError):
         return False
 
@@ -133,11 +135,21 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     return res.rows
 
 
-def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, schedule: str,
+def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, recipe: str | None,
                 eval_noise: float = 0.0) -> Config:
+    """The figure's settings on ``env``: the recipe (default: the task's ``experiments`` recipe) with
+    the figure's budget; each variant resolves the recipe again for its method (:func:`variant_config`)."""
     s, t = BUDGET[env]["quick" if quick else "full"]
-    return dataclasses.replace(with_schedule(Config(env=env), schedule), seeds=seeds or s, total_steps=total_steps or t,
-                               eval_noise=eval_noise)
+    return recipes.resolve(env, recipe, (dict(seeds=seeds or s, total_steps=total_steps or t, eval_noise=eval_noise),),
+                           purpose="experiments")
+
+
+def variant_config(base: Config, kw: dict) -> Config:
+    """Variant ``kw`` of a figure: ``base``'s recipe for the variant's method, the figure's budget, ``kw``."""
+    if base.recipe not in recipes.names(base.env):  # a hand-built base (tests): plain overrides
+        return dataclasses.replace(base, **kw).validate()
+    budget = dict(seeds=base.seeds, total_steps=base.total_steps, eval_noise=base.eval_noise)
+    return recipes.resolve(base.env, base.recipe, (budget, kw))
 
 
 def _bc_to_env_axis(rows: list[dict], cfg: Config, horizon: int) -> list[dict]:
@@ -229,18 +241,18 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
     horizon = base_env.horizon
     run_dirs = {}
     for label, kw in variants(name, env):
-        cfg = dataclasses.replace(base, **kw).validate()
-        if cfg.algo == "bc":  # no env steps: as many updates as the env methods make in the budget
+        cfg = variant_config(base, kw)
+        if not cfg.uses_env:  # no env steps: as many updates as the env methods make in the budget
             cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, base_env))
         run_dir = identical_run(out, cfg) or os.path.join(out, "runs", label)
         if os.path.exists(os.path.join(run_dir, "config.json")) and not _same_config(run_dir, cfg):
             raise ValueError(f"{run_dir} holds a run with another configuration (other --seeds, --total-steps or "
-                             "--schedule?); give a new --out folder rather than overwrite it")
-        unit = "updates" if cfg.algo == "bc" else "env steps"
+                             "--recipe?); give a new --out folder rather than overwrite it")
+        unit = "env steps" if cfg.uses_env else "updates"
         log(f"{name} / {label}: {cfg.algo}, {cfg.seeds} seeds, {cfg.total_steps:,} {unit} -> {run_dir}")
         t = time.perf_counter()
         rows = run_variant(cfg, run_dir, log)
-        if cfg.algo == "bc":
+        if not cfg.uses_env:
             rows = _bc_to_env_axis(rows, cfg, horizon)
         res[label], run_dirs[label] = rows, run_dir
         log(f"  {time.perf_counter() - t:.0f} s, final coverage {rows[-1]['coverage']:.3f}")
@@ -324,7 +336,7 @@ def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
              "over vmapped seeds; dashed lines are the authors' logged runs where they exist. A claim",
              f"\"holds\" only when the difference exceeds {MARGIN} coverage; \"final\" is the mean of the last two",
              "evaluations over all seeds, \"mean\" the mean over the whole run. The figures use the `fast`",
-             "preset (2x64 networks, constant learning rates), not the training default `tuned`, unless the",
+             "recipe (2x64 networks, constant learning rates), not the training default `tuned`, unless the",
              "version names another (`paper`: the authors' schedule, sizes and initialisers). Throughput (`gcil-jax bench`) and the",
              "Stable-Baselines3 comparison are in [benchmarks/README.md](../benchmarks/README.md).", "",
              "Budgets: `--quick` is 3 seeds x 480k env steps on Four Rooms and 2 seeds x 40k (Fetch Stack",
@@ -332,11 +344,11 @@ def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
              "say what this short run shows (mostly: nothing learned yet but BC), not what the paper's",
              "budget would. The full versions (5 seeds; 1.8M / 650k / 1.2M env steps) are marked `full`.", ""]
     lines += ["| env | figure | version | claim |", "|---|---|---|---|"]
-    def ver(s: dict) -> str:  # from the folder name: NAME[_SCHEDULE][_quick]
+    def ver(s: dict) -> str:  # from the folder name: NAME[_RECIPE][_quick]
         tag = os.path.basename(s["_dir"].rstrip("/"))[len(s["figure"]):]
         quick = tag.endswith("_quick")
         sched = tag[:-len("_quick")] if quick else tag
-        return ("quick" if quick else "full") + (f", `{sched.strip('_')}` preset" if sched else "")
+        return ("quick" if quick else "full") + (f", `{sched.strip('_')}` recipe" if sched else "")
     lines += [f"| {s['env']} | {s['figure']} | {ver(s)} | {s['claim']} |" for s in sums]
     lines.append("")
     for s in sums:
@@ -355,12 +367,13 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
     p.add_argument("--seeds", type=int, default=None, help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")
     p.add_argument("--total-steps", type=int, default=None, help="env steps per run (default: per task, see BUDGET)")
-    p.add_argument("--schedule", choices=("fast", "tuned", "paper"), default="fast",
-                   help="schedule preset (default fast, 2x64 networks and constant learning rates: the committed figures; tuned: the training default)")
+    p.add_argument("--recipe", default=None,
+                   help="the task's recipe (default: its experiments recipe, fast: 2x64 networks and constant "
+                        "learning rates, the committed figures; tuned: the training default; paper: the authors')")
     p.add_argument("--eval-noise", type=float, default=0.0,
                    help="Gaussian action noise during evaluation (default 0; the authors' protocol: 0.15)")
     p.add_argument("--out", default=None,
-                   help="output folder (default results/figures/ENV/NAME[_SCHEDULE][_quick], no _SCHEDULE for fast)")
+                   help="output folder (default results/figures/ENV/NAME[_RECIPE][_quick], no _RECIPE for the task's experiments recipe)")
     p.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
     a = p.parse_args(argv)
     if a.name == "report":
@@ -389,9 +402,10 @@ def main(argv=None) -> int:
                     if a.name == "all" or len(envs) > 1:
                         continue
                     p.error(f"{name} draws Four Rooms maps; it has no {env} version")
-                tag = "" if a.schedule == "fast" else f"_{a.schedule}"
+                base = base_config(env, a.quick, a.seeds, a.total_steps, a.recipe, a.eval_noise)
+                tag = "" if base.recipe == recipes.default_name(env, "experiments") else f"_{base.recipe}"
                 out = a.out or os.path.join(a.root, env, name + tag + ("_quick" if a.quick else ""))
-                run_figure(name, env, out, base_config(env, a.quick, a.seeds, a.total_steps, a.schedule, a.eval_noise), command)
+                run_figure(name, env, out, base, command)
     except KeyboardInterrupt as e:
         print(f"stopped: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130

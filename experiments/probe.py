@@ -9,7 +9,7 @@ policy's, split by the policy's successful and failed episodes (gail / goalgail 
 at the demos' states, the critic's value of the expert's action against the policy's and the
 distance between the two actions (runs with a critic);
 ``--policy-from OTHER_RUN`` rolls out another run's policy (e.g. a HER run that solves the
-task) to see whether this run's discriminator scores success above failure.  Used for issue 4's diagnosis (docs/HISTORY.md, "MuJoCo tasks").
+task) to see whether this run's discriminator scores success above failure (docs/NOTEBOOK.md, the MuJoCo tasks' diagnosis).
 """
 from __future__ import annotations
 

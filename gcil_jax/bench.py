@@ -14,7 +14,8 @@ import time
 import jax
 import jax.numpy as jnp
 
-from gcil_jax.config import Config, make_env, with_schedule
+from gcil_jax.config import Config, make_env
+from gcil_jax.recipes import resolve
 from gcil_jax.demos import generate
 from gcil_jax.train import make_train, padded_seeds, seed_devices
 
@@ -106,7 +107,7 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
     # held in memory (mem_mib) but not counted in the rates, gflops or peak_frac
     row = {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.seeds, "padded_seeds": padded_seeds(cfg),
            "devices": len(seed_devices(cfg)), "n_envs": cfg.n_envs,
-           "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.algo == "bc_her" else str(cfg.batch_size),
+           "batch": f"{cfg.batch_size}+{cfg.expert_batch_size}" if cfg.uses_bc or cfg.expert_replay_on else str(cfg.batch_size),
            "hidden": "x".join(map(str, cfg.hidden)),
            "updates_per_cycle": cfg.updates_per_cycle,
            "disc_updates_per_cycle": cfg.disc_updates_per_cycle if cfg.uses_disc else 0,
@@ -158,7 +159,7 @@ def machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"
 
 
-def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str | None, repeats: int,
+def main(env: str, algos: list[str], seeds: list[int], recipe: str, out: str | None, repeats: int,
          cycles: int, scale_envs: list[int] | None = None, flops: bool = True, devices: int = 0) -> dict:
     """The chunk table (each method x seed count), then the scaling curve over parallel envs
     (first method, one seed, one cycle per chunk). ``out``: JSON path; a Markdown twin is
@@ -166,19 +167,17 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
     t_start = time.perf_counter()
     rows = []
     for algo in algos:
-        cfg = with_schedule(Config(env=env, algo=algo), schedule)
-        cfg = dataclasses.replace(cfg, cycles_per_chunk=cycles, devices=devices).validate()
+        cfg = resolve(env, recipe, ({"algo": algo, "cycles_per_chunk": cycles, "devices": devices},))
         rows += run_bench(cfg, seeds, repeats, flops)
         print(markdown(rows[-len(seeds):]), flush=True)
     scaling = []
     for n in scale_envs or []:
-        cfg = with_schedule(Config(env=env, algo=algos[0]), schedule)
-        cfg = dataclasses.replace(cfg, n_envs=n, cycles_per_chunk=1, seeds=1).validate()
+        cfg = resolve(env, recipe, ({"algo": algos[0], "n_envs": n, "cycles_per_chunk": 1, "seeds": 1},))
         scaling.append(bench_one(cfg, repeats, flops=False))
         r = scaling[-1]
         print(f"n_envs {n:5d}: {r['env_steps_per_s']:>12,.0f} env steps/s, {r['updates_per_s']:>8,.0f} updates/s, "
               f"compile {r['compile_s']} s, {r['mem_mib']} MiB", flush=True)
-    head = (f"machine: {machine()}\nenv: {env}, schedule: {schedule}, {cycles} cycles per timed chunk, "
+    head = (f"machine: {machine()}\nenv: {env}, recipe: {recipe}, {cycles} cycles per timed chunk, "
             f"median of {repeats} after a warm-up; total {time.perf_counter() - t_start:.0f} s")
     text = head + "\n\n" + markdown(rows)
     if scaling:
@@ -186,7 +185,7 @@ def main(env: str, algos: list[str], seeds: list[int], schedule: str, out: str |
                  "updates per chunk):\n\n" + markdown(scaling, ["n_envs", "compile_s", "chunk_s", "env_steps_per_s",
                                                                  "updates_per_s", "mem_mib", "rss_peak_mib"]))
     print("\n" + text)
-    res = {"machine": machine(), "env": env, "schedule": schedule, "cycles": cycles, "repeats": repeats,
+    res = {"machine": machine(), "env": env, "recipe": recipe, "cycles": cycles, "repeats": repeats,
            "rows": rows, "scaling_envs": scaling}
     if out:
         write(out, res, text)

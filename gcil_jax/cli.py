@@ -8,10 +8,8 @@ import os
 import sys
 import time
 
-from gcil_jax.config import (ALGOS, DISC_INPUTS, GOAL_NORMS, LR_DECAYS, NET_INITS, PHYSICS, PUSHER_DYNAMICS,
-                             REWARD_MIXES, SCHEDULES, TRAIN_SUCCESS, Config, schedule_preset, with_schedule)
-
-# the paper's sub-optimal experts (eps, sigma) per task (section 5.3)
+from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, Config, check_value, field_kind, flag_name
+from gcil_jax.methods import ALGOS
 
 
 def _int_at_least(lo: int):
@@ -65,6 +63,51 @@ def _env_names():
     return sorted(REGISTRY)
 
 
+def _field_type(f):
+    """The argparse type of config field ``f``: parses the token, then checks choices and range."""
+    kind, none = field_kind(f), f.metadata["none"]
+
+    def parse(s: str):
+        if none is not None and s == none:
+            return None
+        try:
+            v = {"int": int, "float": float, "str": str, "sizes": lambda x: tuple(int(h) for h in x.split(","))}[kind](s)
+        except ValueError:
+            want = {"int": "an integer", "float": "a number", "sizes": "comma-separated sizes like 256,256"}[kind]
+            raise argparse.ArgumentTypeError(f"expected {want}{' or ' + none if none else ''}, got {s!r}") from None
+        try:
+            check_value(f, v)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return v
+    return parse
+
+
+def add_config_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per config field, grouped by section, from the fields' metadata."""
+    groups = {s: p.add_argument_group(f"{s}: {what}") for s, what in SECTIONS.items()}
+    for name, f in FIELDS.items():
+        m = f.metadata
+        if name in ("recipe", "recipe_version"):
+            continue  # --recipe is a flag of its own (above); the version comes from the recipe file
+        kind, default = field_kind(f), f.default
+        shown = m["none"] if default is None else ",".join(map(str, default)) if kind == "sizes" else default
+        if kind == "bool":
+            shown = "on" if default else "off"
+        help_ = f"{m['help']} (base: {shown})"
+        kw = dict(default=argparse.SUPPRESS, help=help_, dest=name)  # absent unless given: None is a value
+        if kind == "bool":
+            kw["action"] = argparse.BooleanOptionalAction
+        elif name == "env":
+            kw["choices"] = _env_names()
+        elif m["choices"] is not None:
+            kw["choices"] = m["choices"]
+        else:
+            kw["type"] = _field_type(f)
+            kw["metavar"] = {"int": "N", "float": "X", "sizes": "N,N", "str": "FILE" if name == "demos" else "S"}[kind]
+        groups[m["section"]].add_argument(f"--{flag_name(name)}", **kw)
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
     from gcil_jax import __version__
@@ -73,136 +116,27 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
-        "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), "
-        "vmapped over seeds. Writes config.json, metrics.csv/.jsonl, coverage.png and checkpoints "
-        "into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
-    d = Config()
-    t.add_argument("--env", choices=_env_names(), default=None, help=f"task (default {d.env})")
-    t.add_argument("--physics", choices=PHYSICS, default=None,
-                   help="MuJoCo tasks: mjx = MJX on the JAX device; mujoco = C MuJoCo (multi-threaded) called "
-                        "from the jitted loop; auto = mujoco on a CPU, mjx on an accelerator (default auto)")
-    t.add_argument("--walls", choices=("refuse", "slide"), default=None,
-                   help="four_rooms: refuse = a move into a wall is not taken (REFERENCE.md); slide = the free axis "
-                        f"of the move is kept, like the original's position servo against a wall (default {d.walls})")
-    t.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
-                   help="block_pusher: authors = fitted to the authors' simulation (the agent reaches its target, "
-                        "the block creeps ~0.057 per full push); light = agent mass 1, block damping 20 (a full "
-                        f"push moves the block ~0.10 per step; runs before session 11) (default {d.pusher_dynamics})")
-    t.add_argument("--algo", choices=ALGOS, default=None,
-                   help="goalgail: GAIL + HER (Algorithm 1); gail: goal-conditioned GAIL, no hindsight on agent data; "
-                        "her: DDPG+HER, no demos; bc: goal-conditioned behaviour cloning on the demos, no env; "
-                        f"bc_her: DDPG+HER plus an annealed BC loss (default {d.algo})")
-    t.add_argument("--seeds", type=_positive_int, default=None, help="independent seeds trained at once in one vmapped program, split over --devices (default 1)")
-    t.add_argument("--seed", type=int, default=None, help="first seed; seeds are seed, seed+1, ... (default 0)")
-    t.add_argument("--devices", type=int, default=None,
-                   help="at most this many devices the seeds are split over (on a CPU one device per core; at most --seeds): "
-                        "the fewest that give each the smallest share (--seeds 4 --devices 3 runs 2 + 2 on 2); when they "
-                        "do not divide --seeds the last seed is repeated to fill the last device; 0: all of this "
-                        "machine's (default 0)")
-    t.add_argument("--demos", default=None, metavar="FILE",
-                   help="demonstration .npz (gcil-jax demos); default: --n-demos built-in expert demos generated on the fly")
-    t.add_argument("--n-demos", type=_positive_int, default=None, help=f"number of built-in demos (default {d.n_demos})")
-    t.add_argument("--total-steps", type=_positive_int, default=None,
-                   help=f"training budget in env steps, rounded up to whole iterations; gradient updates for --algo bc (default {d.total_steps})")
-    t.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
-    t.add_argument("--overwrite", action="store_true",
+        "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), vmapped over "
+        "seeds. The config resolves in layers: base defaults < the task's recipe (--recipe, default: the "
+        "task's best; gcil_jax/recipes/TASK.toml) < --config FILE.toml < flags. Defaults shown below are the "
+        "base values; --print-config shows the resolved config. Writes config.json, metrics.csv/.jsonl, "
+        "coverage.png and checkpoints into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
+    r = t.add_argument_group("recipe, config file and run directory")
+    r.add_argument("--recipe", default=None, metavar="NAME",
+                   help="the task's recipe: tuned (default: what learns best there), paper (the authors' settings), "
+                        "fast (the figures' and benchmarks' preset); see docs/configuration.md")
+    r.add_argument("--config", default=None, metavar="FILE.toml", help="a full or partial config (as --print-config writes it)")
+    r.add_argument("--print-config", action="store_true", help="print the resolved config as TOML and exit")
+    r.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
+    r.add_argument("--overwrite", action="store_true",
                    help="start afresh in an --out that holds another run, deleting its checkpoints and metrics "
                         "(without it such an --out is refused)")
-    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint (other flags but --total-steps and --devices are taken from DIR/config.json)")
-    t.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
-                   help="paper: the authors' schedule and sizes (1 env x 300 steps + 200 updates + 100 discriminator "
-                        "updates per cycle (40 + 20 on Fetch), 250 cycles = 75k Four Rooms steps per iteration, 2x256 networks, Adam 1e-4, delta 0.1, "
-                        "Glorot actor/critic and orthogonal D init, goal stats from desired goals for gail/goalgail, "
-                        "reward-mix original); "
-                        "fast: 8 envs + 100 + 50 updates per cycle, 25 cycles = 60k steps per iteration, 2x64 networks, "
-                        "Adam 1e-3, delta 0.3, constant learning rates (the benchmarks' and figures' preset); "
-                        "tuned: fast with 2x128 networks, the actor/critic learning rates decayed linearly to 0 "
-                        "over --total-steps and D's agent samples not hindsight-relabeled (default tuned)")
-    t.add_argument("--n-envs", type=_positive_int, default=None, help="parallel envs (episodes) per cycle (overrides the schedule)")
-    t.add_argument("--updates-per-cycle", type=_positive_int, default=None, help="gradient updates per cycle (overrides the schedule)")
-    t.add_argument("--cycles-per-chunk", type=_positive_int, default=None, help="cycles per compiled chunk (overrides the schedule)")
-    t.add_argument("--chunks-per-iter", type=_positive_int, default=None, help="chunks per iteration; evaluation, logging and checkpoints happen once per iteration")
-    t.add_argument("--hidden", type=_hidden, default=None, help="hidden layer sizes of actor and critic (default 128,128; fast 64,64; paper 256,256)")
-    t.add_argument("--batch-size", type=_positive_int, default=None, help=f"agent transitions per update (default {d.batch_size})")
-    t.add_argument("--expert-batch-size", type=_positive_int, default=None, help=f"expert transitions per update (default {d.expert_batch_size})")
-    t.add_argument("--actor-lr", type=_nonneg, default=None, help=f"actor Adam learning rate (default {d.actor_lr})")
-    t.add_argument("--critic-lr", type=_nonneg, default=None, help=f"critic Adam learning rate (default {d.critic_lr})")
-    t.add_argument("--lr-decay", choices=LR_DECAYS, default=None,
-                   help=f"decay the actor and critic learning rates over the run's updates to lr-final x lr (default {d.lr_decay}; none with --schedule fast or paper)")
-    t.add_argument("--lr-final", type=_prob, default=None, help=f"final learning rate as a fraction of the initial (default {d.lr_final})")
-    t.add_argument("--polyak", type=_prob, default=None, help="target-network averaging weight (default 0.95)")
-    t.add_argument("--gamma", type=_prob, default=None,
-                   help="discount (default: the task's, 1 - 1/T on Four Rooms, 0.99 Block Pusher, 0.98 Fetch; "
-                        "the authors' Fetch runs used 0.99)")
-    t.add_argument("--net-init", choices=NET_INITS, default=None,
-                   help=f"actor/critic weight init: lecun (flax's default), glorot (TF1's default, the authors' code), "
-                        f"orthogonal (default {d.net_init})")
-    t.add_argument("--goal-norm", choices=GOAL_NORMS, default=None,
-                   help="what the goal normaliser is fed: achieved = every achieved goal of each episode and its goal; "
-                        "desired = each episode's desired goal (the authors' gail and goalgail); auto = desired for "
-                        f"gail/goalgail, achieved otherwise (default {d.goal_norm})")
-    t.add_argument("--action-l2", type=_nonneg, default=None,
-                   help=f"weight of the actor's action penalty mean(pi^2) (default {d.action_l2}; OpenAI baselines' HER uses 1.0)")
-    t.add_argument("--polyak-per-update", action=argparse.BooleanOptionalAction, default=None,
-                   help="average the targets after every update instead of once per cycle")
-    t.add_argument("--twin-q", action=argparse.BooleanOptionalAction, default=None,
-                   help="two critics, the smaller one's value as the TD target (TD3's clipped double Q; not the paper's)")
-    t.add_argument("--target-noise", type=_nonneg, default=None,
-                   help=f"std of clipped Gaussian noise on the target action (TD3's target smoothing, 0.2 there; default {d.target_noise})")
-    t.add_argument("--buffer-episodes", type=_positive_int, default=None,
-                   help="replay capacity in episodes per seed (default: 1e6 transitions' worth)")
-    t.add_argument("--relabel-p", type=_prob, default=None, help=f"hindsight 'future' relabel probability (default {d.relabel_p})")
-    t.add_argument("--no-expert-relabel", action="store_true", help="do not relabel expert goals with later states of the same demo")
-    t.add_argument("--expert-relabel-p", type=_prob, default=None,
-                   help=f"probability that an expert sample's goal is relabeled (default {d.expert_relabel_p}: every one, "
-                        "Algorithm 1; the authors' code: 0.8, their 'future' strategy with replay_k 4)")
-    t.add_argument("--expert-replay", action=argparse.BooleanOptionalAction, default=None,
-                   help="put expert-batch-size expert transitions (relabeled) into every critic and actor-Q batch, "
-                        "as Algorithm 1 and the authors' code do for bc_her, gail and goalgail; needs expert actions "
-                        f"(default {'on' if d.expert_replay else 'off'})")
-    t.add_argument("--full-episodes", action=argparse.BooleanOptionalAction, default=None,
-                   help="keep all T steps of every agent episode and built-in demo instead of ending it at its first "
-                        "success (the authors' Fetch runs: their episodes ended only at gym's TimeLimit, so their "
-                        "demos go on holding the cube at the goal); a --demos file's lengths are used as given "
-                        "(default off)")
-    t.add_argument("--sample-window", type=_int_at_least(0), default=None, metavar="W",
-                   help="sample only the first W steps of every agent episode and demo (0: no cap). The authors' "
-                        "Fetch runs saw steps 0-49 of each 100-step rollout (gym's 50-step TimeLimit ended their "
-                        "sampling window): --full-episodes --sample-window 50 (default 0)")
-    t.add_argument("--q-filter", action="store_true", help="apply the BC loss only where Q(s, a_expert) > Q(s, pi(s)) (bc_her)")
-    t.add_argument("--bc-beta", type=_nonneg, default=None, help=f"initial BC loss weight for bc_her, x{d.bc_anneal} per {d.bc_anneal_every} rollouts (default {d.bc_beta})")
-    t.add_argument("--disc-input", choices=DISC_INPUTS, default=None,
-                   help=f"discriminator input: sg = (s,g), ssg = (s,s',g), sag = (s,a,g); sg and ssg need no expert actions (default {d.disc_input})")
-    t.add_argument("--reward-mix", choices=REWARD_MIXES, default=None,
-                   help="original: r = delta*log D (the authors' logged Four Rooms runs); "
-                        "paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1); "
-                        "capped: r = 1[success] + delta*log D with critic targets capped at 0, so a success's target is 0 "
-                        "whatever D says (the authors' Fetch code) "
-                        f"(default {d.reward_mix}; --schedule paper: original)")
-    t.add_argument("--train-success", choices=TRAIN_SUCCESS, default=None,
-                   help="training success (indicator reward and termination) of a sampled transition: threshold = "
-                        "the task's test; exact = only goal == next achieved goal, the paper's 1[s_{t+1} == g] and "
-                        f"the authors' Block Pusher code (default {d.train_success}; evaluation always uses the task's test)")
-    t.add_argument("--delta", type=_nonneg, default=None, help=f"weight of the discriminator reward (default {d.delta})")
-    t.add_argument("--delta-anneal", type=_prob, default=None, help="multiply delta by this each iteration (default 1: no annealing)")
-    t.add_argument("--disc-updates-per-cycle", type=int, default=None, help="discriminator updates per cycle (paper: 100 per 200 policy updates; overrides the schedule)")
-    t.add_argument("--disc-relabel-p", type=_prob, default=None,
-                   help="hindsight relabeling probability of the agent samples the discriminator trains on "
-                        "(default 0, as in the authors' code; --schedule fast: the policy's, --relabel-p for goalgail "
-                        "and 0 for gail)")
-    t.add_argument("--disc-hidden", type=_hidden, default=None, help="hidden layer sizes of the discriminator (default: as --hidden)")
-    t.add_argument("--disc-lr", type=_nonneg, default=None, help=f"discriminator Adam learning rate (default {d.disc_lr})")
-    t.add_argument("--disc-init", choices=NET_INITS, default=None,
-                   help=f"discriminator weight init: lecun (flax's default), orthogonal (gain 1, the authors' D), glorot "
-                        f"(default {d.disc_init})")
-    t.add_argument("--gp-weight", type=_nonneg, default=None, help=f"gradient-penalty weight, 0 = off (default {d.gp_weight}; the paper schedule uses 0 on Pick & Place)")
-    t.add_argument("--disc-norm", action=argparse.BooleanOptionalAction, default=None,
-                   help="feed the discriminator normalised states and goals (the authors' saw raw inputs)")
-    t.add_argument("--demo-eps", type=_prob, default=None, help="built-in demos from a sub-optimal expert: probability of a uniform random action")
-    t.add_argument("--demo-sigma", type=_nonneg, default=None, help="built-in demos from a sub-optimal expert: Gaussian action noise std")
-    t.add_argument("--eval-noise", type=_nonneg, default=None, help="Gaussian action noise during evaluation (0.15 = the original protocol; default 0: deterministic)")
-    t.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar: one flushed line per evaluation instead (for logs and nohup)")
+    r.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR from its last checkpoint (its config.json is used; only "
+                        "--total-steps and --devices may change)")
+    r.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar: one flushed line per evaluation instead (for logs and nohup)")
+    add_config_flags(t)
 
     e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
     e.add_argument("run_dir", metavar="RUN_DIR")
@@ -232,8 +166,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--env", default="four_rooms", help="task (default four_rooms)")
     b.add_argument("--algo", default="goalgail,her", help="comma-separated methods (default goalgail,her)")
     b.add_argument("--seeds", default="1,5,10", help="comma-separated seed counts (default 1,5,10)")
-    b.add_argument("--schedule", choices=sorted(SCHEDULES), default="fast",
-                   help="schedule preset (default fast: 2x64, the figures' preset; tuned: the training default, 2x128; paper: 2x256, 1 env, 200 + 100 updates per cycle)")
+    b.add_argument("--recipe", default="fast",
+                   help="the task's recipe (default fast: 2x64, the figures' preset; tuned: the training default; "
+                        "paper: the authors' sizes and schedule)")
     b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
@@ -271,49 +206,50 @@ def _point(s: str) -> tuple[float, float]:
     return (x, y)
 
 
+def _flag_layer(a: argparse.Namespace) -> dict:
+    """The config fields given as flags."""
+    return {name: getattr(a, name) for name in FIELDS if hasattr(a, name)}
+
+
 def _train_config(a: argparse.Namespace) -> Config:
-    base = Config() if a.env is None else Config(env=a.env)
-    if a.schedule is not None:
-        base = with_schedule(base, a.schedule)
-    over = {}
-    for f in dataclasses.fields(Config):
-        v = getattr(a, f.name, None)
-        if v is not None and f.name != "schedule":
-            over[f.name] = v
-    if a.no_expert_relabel:
-        over["expert_relabel"] = False
-    if a.q_filter:
-        over["q_filter"] = True
-    if a.hidden is not None and a.disc_hidden is None:
-        over["disc_hidden"] = a.hidden
-    if a.disc_updates_per_cycle is not None and a.disc_updates_per_cycle < 0:
-        raise ValueError("--disc-updates-per-cycle must be >= 0")
-    cfg = dataclasses.replace(base, **over)
-    if cfg.schedule in SCHEDULES and any(getattr(cfg, k) != v for k, v in schedule_preset(cfg.schedule, cfg.env).items()):
-        cfg = dataclasses.replace(cfg, schedule="custom")
+    from gcil_jax import recipes
+
+    layers = (recipes.load_config_file(a.config),) if a.config else ()
+    cfg = recipes.resolve(recipe=a.recipe, layers=layers + (_flag_layer(a),))
     if cfg.demos and not cfg.uses_demos:
         raise ValueError(f"--algo {cfg.algo} learns without demonstrations: drop --demos (or pick "
                          "goalgail, gail, bc or bc_her)")
-    return cfg.validate()
+    return cfg
 
 
 def cmd_train(a) -> int:
     from gcil_jax.driver import load_run_config, run
 
     if a.resume:
+        if a.print_config:
+            from gcil_jax.recipes import to_toml
+
+            print(to_toml(load_run_config(a.resume)), end="")
+            return 0
         if not os.path.exists(os.path.join(a.resume, "config.json")):
             raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
-        cfg = load_run_config(a.resume)
-        if a.total_steps is not None and a.total_steps != cfg.total_steps:
+        cfg = load_run_config(a.resume, rebuild=True)
+        total = getattr(a, "total_steps", None)
+        if total is not None and total != cfg.total_steps:
             if cfg.lr_decay != "none":
                 print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
-                      f"the schedule for {a.total_steps:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
-            cfg = dataclasses.replace(cfg, total_steps=a.total_steps)
-        if a.devices is not None:  # a resource setting: the run may continue on another machine
+                      f"the schedule for {total:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
+            cfg = dataclasses.replace(cfg, total_steps=total)
+        if hasattr(a, "devices"):  # a resource setting: the run may continue on another machine
             cfg = dataclasses.replace(cfg, devices=a.devices)
         out = a.resume
     else:
         cfg = _train_config(a)
+        if a.print_config:
+            from gcil_jax.recipes import to_toml
+
+            print(to_toml(cfg), end="")
+            return 0
         out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
     print(f"run directory: {out}")
     res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress,
@@ -392,7 +328,7 @@ def cmd_bench(a) -> int:
     if bad or not algos:
         raise ValueError(f"unknown algo {(bad or [a.algo])[0]!r}; choose from {', '.join(ALGOS)}")
     scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
-    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.schedule, a.out, a.repeats, a.cycles, scale,
+    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.recipe, a.out, a.repeats, a.cycles, scale,
                flops=not a.no_flops, devices=a.devices)
     return 0
 

@@ -1,12 +1,10 @@
-"""Run configuration: one frozen dataclass, resolved before tracing.
+"""Run configuration: one frozen dataclass whose field metadata is the single source of truth.
 
-Every field is static for the compiled chunk, so a run compiles once.  Three schedule
-presets exist: ``paper`` (1 rollout + 200 updates per cycle, 250 cycles = one 75k-step
-iteration, as in the authors' code), ``fast`` (more parallel envs per cycle, fewer
-updates per env step, 2 x 64 networks: reaches coverage sooner in wall-clock time on a
-CPU; the benchmarks' and figures' preset) and ``tuned`` (the default: ``fast`` with 2 x 128
-networks, linearly decayed learning rates and D trained on agent samples without
-hindsight).  See README, "Schedules".
+Each field carries its section, help text, allowed choices and range.  From that metadata
+come the ``gcil-jax train`` flags (grouped by section), validation, the TOML form of a config
+(``--print-config`` / ``--config``) and the generated reference ``docs/configuration.md``.
+The field defaults are the *base* configuration; a task's recipe (``gcil_jax/recipes``) sets
+what departs from it.  Every field is static for the compiled chunk, so a run compiles once.
 """
 from __future__ import annotations
 
@@ -15,212 +13,158 @@ import json
 import math
 from typing import Any
 
-ALGOS = ("goalgail", "gail", "her", "bc", "bc_her")
-ENV_ALGOS = ("her", "bc_her", "gail", "goalgail")  # algorithms that collect environment data
-DEMO_ALGOS = ("bc", "bc_her", "gail", "goalgail")  # algorithms that read demonstrations
-DISC_ALGOS = ("gail", "goalgail")  # algorithms with a discriminator reward
-BC_ALGOS = ("bc", "bc_her")  # algorithms with a behaviour-cloning loss (need expert actions)
-DISC_INPUTS = ("sg", "ssg", "sag")
-REWARD_MIXES = ("original", "paper", "capped")
+from gcil_jax.methods import ALGOS, METHODS, Method
+
+SECTIONS = {
+    "task": "the environment",
+    "method": "the learning method and its reward",
+    "schedule": "how much data and how many updates, per cycle and in all",
+    "learner": "actor, critic and their optimiser",
+    "replay": "replay buffer and hindsight relabeling",
+    "demos": "demonstrations",
+    "discriminator": "the discriminator (gail, goalgail)",
+    "evaluation": "evaluation",
+    "run": "seeds, devices and the recipe",
+}
 PHYSICS = ("auto", "mjx", "mujoco")
 PUSHER_DYNAMICS = ("authors", "light")  # envs.block_pusher.DYNAMICS (checked by a test)
-LR_DECAYS = ("none", "linear", "cosine")
-TRAIN_SUCCESS = ("threshold", "exact")
+DISC_INPUTS = ("sg", "ssg", "sag")
 NET_INITS = ("lecun", "glorot", "orthogonal")
-GOAL_NORMS = ("achieved", "desired", "auto")
-
-SCHEDULES: dict[str, dict] = {
-    # The authors' schedule and sizes: cycles_per_iter * n_envs * horizon = 75k Four Rooms
-    # env steps and 50k policy updates per iteration; 2 x 256 networks; Adam 1e-4.
-    "paper": dict(n_envs=1, updates_per_cycle=200, disc_updates_per_cycle=100, cycles_per_chunk=25,
-                  chunks_per_iter=10, hidden=(256, 256), disc_hidden=(256, 256), actor_lr=1e-4,
-                  critic_lr=1e-4, delta=0.1, lr_decay="none", disc_relabel_p=0.0,
-                  # the authors' initialisers and goal normaliser (docs/HISTORY.md, "Session 6": 3 seeds,
-                  # 0.56 coverage at 150k env steps against 0.33 with flax's lecun init)
-                  net_init="glorot", disc_init="orthogonal", goal_norm="auto",
-                  # the authors' logged reward, w_task = 0 (docs/HISTORY.md, "Session 7": 3 seeds, 0.59 / 0.67
-                  # at 75k / 150k env steps against 0.30 / 0.56 with Algorithm 1's mix)
-                  reward_mix="original"),
-    # Tuned for wall-clock time on a 2-core CPU (README, "Schedules"): the preset of the
-    # benchmarks and of experiments/ (2 x 64 networks, constant learning rates).
-    "fast": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
-                 chunks_per_iter=5, hidden=(64, 64), disc_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
-                 delta=0.3, lr_decay="none", disc_relabel_p=None, net_init="lecun", disc_init="lecun",
-                 goal_norm="achieved", reward_mix="paper"),
-    # The training default: `fast`'s data and update rate with 2 x 128 networks, the
-    # actor/critic learning rates decayed linearly to 0 over the run and D trained on agent
-    # samples without hindsight (README, "Schedules": all five Four Rooms goalGAIL seeds
-    # reach 0.8, best 0.831 +- 0.018, final 0.766 +- 0.036 at 2.4M env steps, against
-    # 0.54 +- 0.05 for `fast` at 1.8M).
-    "tuned": dict(n_envs=8, updates_per_cycle=100, disc_updates_per_cycle=50, cycles_per_chunk=5,
-                  chunks_per_iter=5, hidden=(128, 128), disc_hidden=(128, 128), actor_lr=1e-3,
-                  critic_lr=1e-3, delta=0.3, lr_decay="linear", disc_relabel_p=0.0, net_init="lecun",
-                  disc_init="lecun", goal_norm="achieved", reward_mix="paper"),
-}
-
-# Per-task departures from a preset, from the authors' code (REFERENCE.md): on Fetch a cycle made
-# 40 policy and 20 discriminator updates per 100-step rollout instead of 200 and 100.
-_FETCH_PAPER = dict(updates_per_cycle=40, disc_updates_per_cycle=20)
-# Pick & Place also takes the rest of the authors' Fetch settings (docs/HISTORY.md, "Session 12: the authors' 50-step window on Pick & Place"): discount
-# 0.99, expert goals relabeled with p 0.8, expert transitions in the Q batch (their
-# `sample_expert`, for every method that has demos), episodes kept to T and only their first 50
-# steps sampled (gym's TimeLimit in their rollouts), and a discriminator without a gradient
-# penalty: REFERENCE.md's unit-gradient penalty (weight 10; the paper names none) caps the logit
-# gap between inputs a few centimetres apart at a few tenths on Fetch, and goalGAIL stayed at the
-# start-state level under it in every variant tried (sessions 9-14), while without it it follows
-# the authors' curve (docs/HISTORY.md, "Session 14").  `--gp-weight 10` restores it.
-_PNP_PAPER = dict(_FETCH_PAPER, gamma=0.99, expert_relabel_p=0.8, expert_replay=True, full_episodes=True,
-                  sample_window=50, gp_weight=0.0)
-SCHEDULE_ENV: dict[str, dict[str, dict]] = {
-    "paper": {"fetch_pick_and_place": _PNP_PAPER, "fetch_stack_two": _FETCH_PAPER},
-}
+AUTO = "auto"  # how an optional field's None is written in TOML and on the command line
 
 
-def schedule_preset(name: str, env: str) -> dict:
-    """The fields schedule ``name`` sets for task ``env``."""
-    if name not in SCHEDULES:
-        raise ValueError(f"unknown schedule {name!r}; choose from {', '.join(SCHEDULES)}")
-    return {**SCHEDULES[name], **SCHEDULE_ENV.get(name, {}).get(env, {})}
-
-
-# Fields added after runs were first saved, with the value those older runs used.
-LEGACY: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
-                          "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
-                          "goal_norm": "achieved", "full_episodes": False,
-                          "pusher_dynamics": "light", "sample_window": 0}
+def opt(default, section: str, help: str, *, choices=None, lo=None, hi=None, lo_open=False, hi_open=False,
+        none: str | None = None, only: str | None = None):
+    """A config field: ``lo``/``hi`` bound numbers (open with ``*_open``); ``none`` names the
+    token that stands for a None value; ``only`` names the task the field applies to."""
+    return dataclasses.field(default=default, metadata=dict(section=section, help=help, choices=choices, lo=lo, hi=hi,
+                                                            lo_open=lo_open, hi_open=hi_open, none=none, only=only))
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    # what to run
-    env: str = "four_rooms"
-    walls: str = "slide"  # four_rooms: "slide" along walls (default) or "refuse" (REFERENCE.md)
-    # block_pusher: "authors" (default; fitted to the authors' simulation, the block creeps ~0.057
-    # per full push) or "light" (the default before session 11: the block moves ~0.10 per push)
-    # (envs/block_pusher.py)
-    pusher_dynamics: str = "authors"
-    physics: str = "auto"  # MuJoCo tasks: "mjx", "mujoco" (C, via callback) or "auto" (mujoco on CPU)
-    algo: str = "goalgail"
-    seed: int = 0
-    seeds: int = 1
-    # at most this many devices the seeds are split over (each runs its share of the vmapped
-    # seeds; one CPU device per core, see gcil_jax/__init__.py; at most --seeds), the fewest
-    # that give each the smallest share, ceil(seeds / devices); a count that does not divide
-    # --seeds repeats the last seed to fill the last device; 0: all of this machine's.  A
-    # resource setting: a seed's numbers match the unsplit run's up to float rounding, and
-    # --resume may change it.
-    devices: int = 0
-    total_steps: int = 2_400_000  # env steps (gradient updates for algo=bc)
-    # schedule
-    schedule: str = "tuned"
-    n_envs: int = 8
-    updates_per_cycle: int = 100
-    cycles_per_chunk: int = 5
-    chunks_per_iter: int = 5
-    # DDPG
-    hidden: tuple[int, ...] = (128, 128)
-    actor_lr: float = 1e-3
-    critic_lr: float = 1e-3
-    lr_decay: str = "linear"  # actor/critic learning rates over the run: none, linear or cosine to lr_final
-    lr_final: float = 0.0  # final learning rate as a fraction of the initial one
-    net_init: str = "lecun"  # actor/critic weights: lecun (flax default), glorot (TF1's, the authors'), orthogonal
-    polyak: float = 0.95
-    polyak_per_update: bool = False  # False: once per cycle (the authors' code)
-    # TD3's remedies for an actor that climbs the critic's over-estimates (not in the paper
-    # or the authors' code): two critics with the smaller one's value as the target
-    # (clipped double Q; the actor climbs the first), and Gaussian noise of this std,
-    # clipped at 2.5 std, on the target action (target policy smoothing; TD3: 0.2).
-    twin_q: bool = False
-    target_noise: float = 0.0
-    batch_size: int = 256
-    expert_batch_size: int = 96
-    random_eps: float = 0.3
-    noise_eps: float = 0.15
-    action_l2: float = 0.0
-    norm_clip: float = 5.0
-    # what the goal normaliser's running stats are fed: "achieved", every achieved goal of
-    # each episode plus its goal; "desired", each episode's desired goal, once per stored
-    # transition (the authors' GAIL/goalGAIL, whose normaliser saw goals drawn without
-    # hindsight); "auto", desired for gail/goalgail and achieved for the others.
-    goal_norm: str = "achieved"
-    gamma: float | None = None  # None: the task's (Four Rooms 1 - 1/T, Block Pusher 0.99, Fetch 0.98)
-    # replay and hindsight
-    buffer_episodes: int = 0  # 0: 1e6 transitions' worth of episodes
-    relabel_p: float = 0.8
-    expert_relabel: bool = True
-    expert_relabel_p: float = 1.0  # Algorithm 1 relabels every expert transition
-    # expert transitions (expert_batch_size of them, relabeled like D's) join the agent's in
-    # the critic and actor-Q batch (Algorithm 1 fits Q on both; the authors' code did so for
-    # bc_her, gail and goalgail).  Needs expert actions: Q(s, a, g).
-    expert_replay: bool = False
-    # Keep every episode's T transitions in the agent's buffer and the built-in demos instead of
-    # ending it at its first success.  Transitions past a success are then sampled too (they
-    # still count as successes where the goal is met).  The authors' Fetch runs did this: their
-    # episodes ended only at gym's TimeLimit, not at the goal; their Four Rooms and Block Pusher
-    # envs ended episodes at the goal (the default, False).  A --demos file's lengths are used
-    # as given.
-    full_episodes: bool = False
-    # Sample only the first W steps of each agent episode and demo (0: all of the part above).
-    # The authors' Fetch runs: gym registers FetchPickAndPlace with a 50-step TimeLimit, their
-    # rollouts ran 100 steps and marked `done` from step 50 on, and their sampler drew t (and
-    # future goals) only up to the first `done`, so the learner saw steps 0-49 of every
-    # 100-step rollout: --full-episodes --sample-window 50.
-    sample_window: int = 0
-    # demonstrations
-    n_demos: int = 20
-    demo_seed: int = 0  # built-in demos; independent of the training seeds
-    demo_eps: float = 0.0  # built-in demos from a sub-optimal expert: random-action prob
-    demo_sigma: float = 0.0  # ... and Gaussian action noise
-    demos: str | None = None
-    # BC
-    bc_beta: float = 0.1
-    bc_anneal: float = 0.9
-    bc_anneal_every: int = 250  # rollouts
-    q_filter: bool = False
-    # discriminator (gail, goalgail)
-    disc_input: str = "ssg"  # (s, s', g) as in the authors' code: state-only
-    disc_hidden: tuple[int, ...] = (128, 128)
-    disc_init: str = "lecun"  # D's weights: lecun (flax default) or orthogonal (gain 1, the authors' D), glorot
-    disc_lr: float = 1e-3
-    disc_updates_per_cycle: int = 50  # paper schedule: 100 per 200 policy updates
-    disc_batch_size: int = 256  # agent and expert samples each
-    disc_norm: bool = False  # feed D normalised states/goals (the authors' D saw raw inputs)
-    # hindsight relabeling probability of the agent samples D is trained on; None: the
-    # policy's (relabel_p for goalgail, 0 for gail).  The authors' code drew D's agent
-    # samples without hindsight (0), the default.
-    disc_relabel_p: float | None = 0.0
-    gp_weight: float = 10.0  # 0 switches the gradient penalty off
-    # what counts as a training success (the indicator reward and the episode's termination)
-    # for a sampled transition and its (relabeled) goal: "threshold", the task's success test
-    # (Four Rooms: within 1.0); "exact", only g == the next achieved goal, the paper's
-    # 1[s_{t+1} == g] (the authors' Block Pusher code, her_use_eps=False).  Evaluation always
-    # uses the task's test.
-    train_success: str = "threshold"
-    # paper: (1-delta)*1[success] + delta*log D; original: delta*log D (w_task=0);
-    # capped: 1[success] + delta*log D with critic targets capped at 0, so a success's
-    # target is 0 whatever D says (the authors' Fetch code: PnPEnv's goal_weight 1 in the
-    # reward, the variant's goal_weight 0 as the clip)
-    reward_mix: str = "paper"
-    delta: float = 0.3
-    delta_anneal: float = 1.0  # x per iteration; 1 = off (as in the logged runs)
-    # evaluation
-    eval_noise: float = 0.0
+    # ---------------------------------------------------------------- task
+    env: str = opt("four_rooms", "task", "task")
+    walls: str = opt("slide", "task", "four_rooms: slide = a move into a wall keeps its free axis (like the original's "
+                     "position servo); refuse = the move is not taken (REFERENCE.md)", choices=("slide", "refuse"),
+                     only="four_rooms")
+    pusher_dynamics: str = opt("authors", "task", "block_pusher: authors = fitted to the authors' simulation (the block "
+                               "creeps ~0.057 per full push); light = agent mass 1, block damping 20 (~0.10 per push)",
+                               choices=PUSHER_DYNAMICS, only="block_pusher")
+    physics: str = opt("auto", "task", "MuJoCo tasks: mjx = MJX on the JAX device; mujoco = C MuJoCo called from the "
+                       "jitted loop; auto = mujoco on a CPU, mjx on an accelerator", choices=PHYSICS)
+    # ---------------------------------------------------------------- method
+    algo: str = opt("goalgail", "method", "; ".join(f"{m.name}: {m.summary}" for m in METHODS.values()), choices=ALGOS)
+    reward_mix: str = opt("paper", "method", "paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1); original: "
+                          "r = delta*log D (the authors' logged Four Rooms runs); capped: r = 1[success] + delta*log D "
+                          "with critic targets capped at 0 (the authors' Fetch code)",
+                          choices=("paper", "original", "capped"))
+    delta: float = opt(0.3, "method", "weight of the discriminator reward", lo=0.0, hi=1.0)
+    train_success: str = opt("threshold", "method", "training success (indicator reward, termination) of a sampled "
+                             "transition: threshold = the task's test; exact = only goal == next achieved goal, the "
+                             "paper's 1[s' == g]; evaluation always uses the task's test",
+                             choices=("threshold", "exact"))
+    expert_replay: bool = opt(False, "method", "expert transitions (relabeled) join every critic and actor-Q batch, as "
+                              "Algorithm 1 and the authors' code do; needs expert actions; methods with an "
+                              "environment and demos only")
+    q_filter: bool = opt(False, "method", "bc_her: apply the BC loss only where Q(s, a_expert) > Q(s, pi(s))")
+    bc_beta: float = opt(0.1, "method", "initial BC loss weight for bc_her", lo=0.0)
+    bc_anneal: float = opt(0.9, "method", "bc_her: BC weight factor per bc-anneal-every rollouts", lo=0.0, hi=1.0)
+    bc_anneal_every: int = opt(250, "method", "bc_her: rollouts between BC weight annealing steps", lo=1)
+    # ---------------------------------------------------------------- schedule
+    total_steps: int = opt(2_400_000, "schedule", "training budget in env steps (gradient updates for bc), rounded "
+                           "up to whole iterations", lo=1)
+    n_envs: int = opt(8, "schedule", "parallel envs (episodes) per cycle", lo=1)
+    updates_per_cycle: int = opt(100, "schedule", "policy updates per cycle", lo=1)
+    disc_updates_per_cycle: int = opt(50, "schedule", "discriminator updates per cycle", lo=0)
+    cycles_per_chunk: int = opt(5, "schedule", "cycles per compiled chunk", lo=1)
+    chunks_per_iter: int = opt(5, "schedule", "chunks per iteration; evaluation, logging and checkpoints happen once "
+                               "per iteration", lo=1)
+    # ---------------------------------------------------------------- learner
+    hidden: tuple[int, ...] = opt((128, 128), "learner", "hidden layer sizes of actor and critic (also the "
+                                  "discriminator's unless disc-hidden is given)", lo=1)
+    actor_lr: float = opt(1e-3, "learner", "actor Adam learning rate", lo=0.0, lo_open=True)
+    critic_lr: float = opt(1e-3, "learner", "critic Adam learning rate", lo=0.0, lo_open=True)
+    lr_decay: str = opt("linear", "learner", "actor/critic learning rates over the run's updates: constant (none) or "
+                        "decayed linearly to lr-final x lr", choices=("none", "linear"))
+    lr_final: float = opt(0.0, "learner", "final learning rate as a fraction of the initial one", lo=0.0, hi=1.0)
+    net_init: str = opt("lecun", "learner", "actor/critic weight init: lecun (flax's), glorot (TF1's, the authors'), "
+                        "orthogonal", choices=NET_INITS)
+    polyak: float = opt(0.95, "learner", "target-network averaging weight, applied once per cycle", lo=0.0, hi=1.0)
+    gamma: float | None = opt(None, "learner", "discount; auto = the task's (Four Rooms 1 - 1/T, Block Pusher 0.99, "
+                              "Fetch 0.98)", lo=0.0, hi=1.0, lo_open=True, hi_open=True, none=AUTO)
+    batch_size: int = opt(256, "learner", "agent transitions per update", lo=1)
+    expert_batch_size: int = opt(96, "learner", "expert transitions per update (BC term, expert replay)", lo=1)
+    random_eps: float = opt(0.3, "learner", "exploration: probability of a uniform random action", lo=0.0, hi=1.0)
+    noise_eps: float = opt(0.15, "learner", "exploration: Gaussian action noise std", lo=0.0)
+    norm_clip: float = opt(5.0, "learner", "normalised observations and goals are clipped to +-this", lo=0.0,
+                           lo_open=True)
+    goal_norm: str = opt("achieved", "learner", "what the goal normaliser is fed: achieved = every achieved goal of "
+                         "each episode and its goal; desired = each episode's desired goal (the authors' gail and "
+                         "goalgail); auto = desired for methods with a discriminator, achieved otherwise",
+                         choices=("achieved", "desired", "auto"))
+    # ---------------------------------------------------------------- replay
+    buffer_episodes: int = opt(0, "replay", "replay capacity in episodes per seed; 0 = 1e6 transitions' worth", lo=0)
+    relabel_p: float = opt(0.8, "replay", "hindsight 'future' relabel probability of agent samples", lo=0.0, hi=1.0)
+    full_episodes: bool = opt(False, "replay", "keep all T steps of every agent episode and built-in demo instead of "
+                              "ending it at its first success (the authors' Fetch runs)")
+    sample_window: int = opt(0, "replay", "sample only the first W steps of every agent episode and demo (0: all; "
+                             "the authors' Fetch runs: 50)", lo=0)
+    # ---------------------------------------------------------------- demos
+    demos: str | None = opt(None, "demos", "demonstration .npz (gcil-jax demos); builtin = n-demos episodes of the "
+                            "built-in scripted expert, generated on the fly", none="builtin")
+    n_demos: int = opt(20, "demos", "number of built-in demos", lo=1)
+    demo_seed: int = opt(0, "demos", "goal-sampling seed of the built-in demos (independent of the training seeds)")
+    demo_eps: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: probability of a uniform random "
+                          "action", lo=0.0, hi=1.0)
+    demo_sigma: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: Gaussian action noise std", lo=0.0)
+    expert_relabel: bool = opt(True, "demos", "relabel expert goals with later states of the same demo")
+    expert_relabel_p: float = opt(1.0, "demos", "probability that an expert sample's goal is relabeled (1: every one, "
+                                  "Algorithm 1; the authors' code: 0.8)", lo=0.0, hi=1.0)
+    # ---------------------------------------------------------------- discriminator
+    disc_input: str = opt("ssg", "discriminator", "sg = (s, g), ssg = (s, s', g), sag = (s, a, g); sg and ssg need "
+                          "no expert actions", choices=DISC_INPUTS)
+    disc_hidden: tuple[int, ...] = opt((128, 128), "discriminator", "hidden layer sizes of the discriminator", lo=1)
+    disc_init: str = opt("lecun", "discriminator", "weight init: lecun (flax's), orthogonal (gain 1, the authors'), "
+                         "glorot", choices=NET_INITS)
+    disc_lr: float = opt(1e-3, "discriminator", "discriminator Adam learning rate", lo=0.0, lo_open=True)
+    disc_batch_size: int = opt(256, "discriminator", "agent and expert samples per discriminator update, each", lo=1)
+    disc_relabel_p: float | None = opt(0.0, "discriminator", "hindsight relabel probability of the agent samples D "
+                                       "trains on (0: none, the authors' code); auto = the policy's (relabel-p, 0 "
+                                       "for gail)", lo=0.0, hi=1.0, none=AUTO)
+    gp_weight: float = opt(10.0, "discriminator", "gradient-penalty weight, 0 = off", lo=0.0)
+    # ---------------------------------------------------------------- evaluation
+    eval_noise: float = opt(0.0, "evaluation", "Gaussian action noise std during evaluation (0: deterministic; "
+                            "the authors' protocol: 0.15)", lo=0.0, hi=1.0)
+    # ---------------------------------------------------------------- run
+    seed: int = opt(0, "run", "first seed; seeds are seed, seed+1, ...")
+    seeds: int = opt(1, "run", "independent seeds trained at once in one vmapped program", lo=1)
+    devices: int = opt(0, "run", "at most this many devices the seeds are split over (one per CPU core), the fewest "
+                       "giving each the smallest share; a count that does not divide seeds repeats the last seed; "
+                       "0 = all of this machine's. A resource setting: resume may change it", lo=0)
+    recipe: str = opt("tuned", "run", "the task's recipe this config was resolved from (gcil_jax/recipes/TASK.toml)")
+    recipe_version: int = opt(1, "run", "version of that recipe file", lo=0)
+
+    # ---------------------------------------------------------------- derived switches
+    @property
+    def method(self) -> Method:
+        return METHODS[self.algo]
 
     @property
     def uses_env(self) -> bool:
-        return self.algo in ENV_ALGOS
+        return self.method.uses_env
 
     @property
     def uses_demos(self) -> bool:
-        return self.algo in DEMO_ALGOS
+        return self.method.uses_demos
 
     @property
     def uses_bc(self) -> bool:
-        return self.algo in BC_ALGOS
+        return self.method.bc_loss
 
     @property
     def uses_disc(self) -> bool:
-        return self.algo in DISC_ALGOS
+        return self.method.disc_reward
 
     @property
     def needs_actions(self) -> bool:
@@ -230,127 +174,175 @@ class Config:
 
     @property
     def expert_replay_on(self) -> bool:
-        """Whether expert transitions join the critic/actor batch (env algorithms with demos)."""
-        return self.expert_replay and self.uses_env and self.uses_demos
+        """Whether expert transitions join the critic/actor batch."""
+        return self.expert_replay and self.method.expert_replay_allowed
 
     @property
     def goal_norm_desired(self) -> bool:
         """Whether the goal normaliser is fed desired goals only (``goal_norm`` resolved)."""
         return self.goal_norm == "desired" or (self.goal_norm == "auto" and self.uses_disc)
 
+    # ---------------------------------------------------------------- serialisation
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Config":
+        """A config from a (possibly partial) dict of fields; old run directories' config.json
+        files go through :func:`upgrade` first."""
         if not isinstance(d, dict):
             raise ValueError(f"a config must be a JSON object of fields, got {type(d).__name__}")
+        d = upgrade(d)
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"unknown config keys: {', '.join(sorted(unknown))}")
-        # a run saved before a field existed behaved as these values, whatever today's default
-        d = {**{k: v for k, v in LEGACY.items() if k not in d}, **d}
-        for k in ("hidden", "disc_hidden"):
-            if isinstance(d.get(k), list):
-                d[k] = tuple(d[k])
-        return cls(**d)._check_types()
+        return cls(**{k: coerce(k, v) for k, v in d.items()})._check_types()
 
     def _check_types(self) -> "Config":
-        """Each field has its default's type (a saved or hand-written config.json may not);
-        every number is finite."""
+        """Each field has its default's type (a saved or hand-written config may not); every
+        number is finite."""
         for f in dataclasses.fields(self):
-            v, d = getattr(self, f.name), f.default
-            if v is None and "None" in str(f.type):
+            v = getattr(self, f.name)
+            if v is None and f.metadata["none"] is not None:
                 continue
-            if isinstance(d, bool):
+            kind = field_kind(f)
+            if kind == "bool":
                 ok, what = isinstance(v, bool), "true or false"
-            elif isinstance(d, int):
+            elif kind == "int":
                 ok, what = isinstance(v, int) and not isinstance(v, bool), "an integer"
-            elif isinstance(d, tuple):
+            elif kind == "sizes":
                 ok = isinstance(v, tuple) and all(isinstance(h, int) and not isinstance(h, bool) for h in v)
                 what = "a list of integers"
-            elif isinstance(d, str) or f.name == "demos":
+            elif kind == "str":
                 ok, what = isinstance(v, str), "a string"
-            else:  # float fields (some default to None)
+            else:
                 ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 what = "a finite number"
             if not ok:
-                raise ValueError(f"{f.name.replace('_', '-')} must be {what}, got {v!r}")
+                raise ValueError(f"{flag_name(f.name)} must be {what}, got {v!r}")
         return self
 
     def validate(self) -> "Config":
+        """Types, choices and ranges from the field metadata, then the checks across fields."""
         from envs import REGISTRY
 
         self._check_types()
         if self.env not in REGISTRY:
             raise ValueError(f"unknown env {self.env!r}; choose from {', '.join(sorted(REGISTRY))}")
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
-        if self.schedule not in SCHEDULES and self.schedule != "custom":
-            raise ValueError(f"unknown schedule {self.schedule!r}; choose from {', '.join(SCHEDULES)}")
-        if self.devices < 0:
-            raise ValueError(f"devices must be >= 0 (0: automatic), got {self.devices}")
-        for name in ("seeds", "n_envs", "updates_per_cycle", "cycles_per_chunk", "chunks_per_iter",
-                     "batch_size", "expert_batch_size", "n_demos", "total_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
-        for name in ("relabel_p", "expert_relabel_p", "random_eps", "polyak"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
-        if self.gamma is not None and not 0.0 < self.gamma < 1.0:
-            raise ValueError(f"gamma must be in (0, 1), got {self.gamma}")
-        if self.disc_relabel_p is not None and not 0.0 <= self.disc_relabel_p <= 1.0:
-            raise ValueError(f"disc-relabel-p must be in [0, 1], got {self.disc_relabel_p}")
-        if self.pusher_dynamics not in PUSHER_DYNAMICS:
-            raise ValueError(f"unknown pusher-dynamics {self.pusher_dynamics!r}; choose from {', '.join(PUSHER_DYNAMICS)}")
-        if self.physics not in PHYSICS:
-            raise ValueError(f"unknown physics {self.physics!r}; choose from {', '.join(PHYSICS)}")
-        if self.lr_decay not in LR_DECAYS:
-            raise ValueError(f"unknown lr-decay {self.lr_decay!r}; choose from {', '.join(LR_DECAYS)}")
-        if not 0.0 <= self.lr_final <= 1.0:
-            raise ValueError(f"lr-final must be in [0, 1], got {self.lr_final}")
-        if self.disc_input not in DISC_INPUTS:
-            raise ValueError(f"unknown disc-input {self.disc_input!r}; choose from {', '.join(DISC_INPUTS)}")
-        for name, allowed in (("net_init", NET_INITS), ("disc_init", NET_INITS), ("goal_norm", GOAL_NORMS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"unknown {name.replace('_', '-')} {getattr(self, name)!r}; choose from {', '.join(allowed)}")
-        if self.train_success not in TRAIN_SUCCESS:
-            raise ValueError(f"unknown train-success {self.train_success!r}; choose from {', '.join(TRAIN_SUCCESS)}")
-        if self.reward_mix not in REWARD_MIXES:
-            raise ValueError(f"unknown reward-mix {self.reward_mix!r}; choose from {', '.join(REWARD_MIXES)}")
-        if self.sample_window < 0:
-            raise ValueError(f"sample-window must be >= 0 (0: no cap), got {self.sample_window}")
-        if self.disc_updates_per_cycle < 0 or self.disc_batch_size < 1:
-            raise ValueError("disc-updates-per-cycle must be >= 0 and disc-batch-size >= 1")
-        if any(h < 1 for h in self.hidden) or any(h < 1 for h in self.disc_hidden):
-            raise ValueError("hidden layer sizes must be >= 1")
-        for name in ("actor_lr", "critic_lr", "disc_lr", "norm_clip"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name.replace('_', '-')} must be > 0, got {getattr(self, name)}")
-        for name in ("delta", "noise_eps", "target_noise", "action_l2", "bc_beta", "gp_weight", "demo_sigma",
-                     "eval_noise", "buffer_episodes"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
-        for name in ("demo_eps", "bc_anneal", "delta_anneal"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name.replace('_', '-')} must be in [0, 1], got {getattr(self, name)}")
-        if self.bc_anneal_every < 1:
-            raise ValueError(f"bc-anneal-every must be >= 1, got {self.bc_anneal_every}")
+        for f in dataclasses.fields(self):
+            check_value(f, getattr(self, f.name))
         return self
 
 
+def field_kind(f: dataclasses.Field) -> str:
+    d = f.default
+    if isinstance(d, bool):
+        return "bool"
+    if isinstance(d, int):
+        return "int"
+    if isinstance(d, tuple):
+        return "sizes"
+    if isinstance(d, str) or f.metadata["none"] == "builtin":
+        return "str"
+    return "float"
+
+
+FIELDS: dict[str, dataclasses.Field] = {f.name: f for f in dataclasses.fields(Config)}
+
+
+def flag_name(name: str) -> str:
+    return name.replace("_", "-")
+
+
+def range_text(m: dict) -> str | None:
+    lo, hi = m["lo"], m["hi"]
+    if lo is not None and hi is not None:
+        return f"in {'(' if m['lo_open'] else '['}{lo:g}, {hi:g}{')' if m['hi_open'] else ']'}"
+    if lo is not None:
+        return f"{'>' if m['lo_open'] else '>='} {lo:g}"
+    return None
+
+
+def check_value(f: dataclasses.Field, v) -> None:
+    """``ValueError`` naming the flag when ``v`` is outside field ``f``'s choices or range."""
+    m = f.metadata
+    if v is None:
+        return
+    if m["choices"] is not None and v not in m["choices"]:
+        raise ValueError(f"unknown {flag_name(f.name)} {v!r}; choose from {', '.join(m['choices'])}")
+    values = v if isinstance(v, tuple) else (v,) if isinstance(v, (int, float)) and not isinstance(v, bool) else ()
+    for x in values:
+        bad = ((m["lo"] is not None and (x <= m["lo"] if m["lo_open"] else x < m["lo"]))
+               or (m["hi"] is not None and (x >= m["hi"] if m["hi_open"] else x > m["hi"])))
+        if bad:
+            raise ValueError(f"{flag_name(f.name)} must be {range_text(m)}, got {v!r}")
+
+
+def coerce(name: str, v):
+    """A JSON/TOML value into the field's Python form (lists -> tuples, the none token -> None)."""
+    f = FIELDS.get(name)
+    if f is None:
+        return v
+    if f.metadata["none"] is not None and v == f.metadata["none"]:
+        return None
+    if field_kind(f) == "sizes" and isinstance(v, list):
+        return tuple(v)
+    if field_kind(f) == "float" and isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v
+
+
+# ---------------------------------------------------------------- old run directories
+# Fields added after runs were first saved, with the value those older runs used.
+ADDED: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
+                         "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
+                         "goal_norm": "achieved", "full_episodes": False, "pusher_dynamics": "light",
+                         "sample_window": 0}
+# Options that were removed, with the value at which they had no effect.
+REMOVED: dict[str, Any] = {"twin_q": False, "target_noise": 0.0, "action_l2": 0.0, "disc_norm": False,
+                           "polyak_per_update": False, "delta_anneal": 1.0}
+# The old ``schedule`` presets as recipes: (task, schedule) -> recipe; schedules not listed keep their name.
+SCHEDULE_AS_RECIPE = {("fetch_pick_and_place", "paper"): "tuned"}
+
+
+class RemovedOptionError(ValueError):
+    """An old run used an option this version no longer has; its logs load, its checkpoints do not."""
+
+
+def upgrade(d: dict[str, Any], *, strict: bool = False) -> dict[str, Any]:
+    """An old config.json dict in today's fields: fields added since get the value the old run
+    used; removed options are dropped where they were off (with ``strict``, a removed option
+    that was on raises :class:`RemovedOptionError`: such a run cannot be rebuilt); ``schedule``
+    becomes ``recipe`` (version 0: the preset before recipe files)."""
+    d = dict(d)
+    if "schedule" in d:
+        sched = d.pop("schedule")
+        env = d.get("env", "four_rooms")
+        d.setdefault("recipe", SCHEDULE_AS_RECIPE.get((env, sched), sched))
+        d.setdefault("recipe_version", 0)
+    on = {k: d[k] for k in REMOVED if k in d and d[k] != REMOVED[k]}
+    if d.get("lr_decay") == "cosine":
+        on["lr_decay"] = "cosine"
+    if on and strict:
+        raise RemovedOptionError("this run used options that gcil-jax no longer has ("
+                                 + ", ".join(f"{flag_name(k)} {v}" for k, v in on.items())
+                                 + "): its logs can be read and plotted, it cannot be resumed or evaluated")
+    for k in REMOVED:
+        d.pop(k, None)
+    if "lr_decay" in on:
+        d["lr_decay"] = "linear"  # readable; strict loading refused it above
+    return {**{k: v for k, v in ADDED.items() if k not in d}, **d}
+
+
 def make_env(cfg: "Config"):
+    """The task ``cfg`` names, with the options that apply to it."""
     from envs import make
 
-    if cfg.env == "four_rooms":
-        return make(cfg.env, walls=cfg.walls)
-    physics = None if cfg.physics == "auto" else cfg.physics
-    if cfg.env == "block_pusher":
-        return make(cfg.env, physics=physics, dynamics=cfg.pusher_dynamics)
-    return make(cfg.env, physics=physics)
-
-
-def with_schedule(cfg: Config, name: str) -> Config:
-    """Return ``cfg`` with a named schedule preset (for ``cfg.env``) applied."""
-    return dataclasses.replace(cfg, schedule=name, **schedule_preset(name, cfg.env))
+    kw = {}
+    for f in dataclasses.fields(cfg):
+        if f.metadata["only"] == cfg.env:
+            kw[{"pusher_dynamics": "dynamics"}.get(f.name, f.name)] = getattr(cfg, f.name)
+    if cfg.env != "four_rooms":
+        kw["physics"] = None if cfg.physics == "auto" else cfg.physics
+    return make(cfg.env, **kw)

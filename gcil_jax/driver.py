@@ -28,7 +28,7 @@ import numpy as np
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
 from gcil_jax import demos as dm
-from gcil_jax.config import Config, make_env
+from gcil_jax.config import Config, make_env, upgrade
 from gcil_jax import train as train_lib
 from gcil_jax.train import make_train
 
@@ -189,7 +189,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         _write_rows(out, rows)
         log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
             f"({int(np.asarray(learner.env_steps)[0])} env steps)")
-        if meta.get("devices", n_dev) != n_dev:  # checkpoints before session 18 do not say
+        if meta.get("devices", n_dev) != n_dev:  # older checkpoints do not say
             log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
                 f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
                 f"run (pass --devices {meta['devices']} to keep the split)")
@@ -366,21 +366,26 @@ class _progress:
             self.p.stop()
 
 
-def load_run_config(run_dir: str) -> Config:
-    """A run directory's saved Config (cheap: nothing is built or compiled)."""
+def load_run_config(run_dir: str, rebuild: bool = False) -> Config:
+    """A run directory's saved Config (cheap: nothing is built or compiled); old config.json
+    files are upgraded (``config.upgrade``).  With ``rebuild`` (resume, evaluation) a run that
+    used a removed option is refused."""
     cfg_path = os.path.join(run_dir, "config.json")
     if not os.path.exists(cfg_path):
         raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
     try:
         with open(cfg_path) as f:
-            return Config.from_dict(json.load(f))
+            d = json.load(f)
+        if rebuild and isinstance(d, dict):
+            upgrade(d, strict=True)
+        return Config.from_dict(d)
     except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as e:
         raise TrainingError(f"{cfg_path!r} is not a gcil-jax config: {e}") from None
 
 
 def restore_run(run_dir: str, **overrides):
     """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
-    cfg = dataclasses.replace(load_run_config(run_dir), **{k: v for k, v in overrides.items() if v is not None})
+    cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
     env, demos, fns = build(cfg)
     mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
     try:

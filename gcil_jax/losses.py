@@ -19,41 +19,28 @@ ApplyCritic = Callable[..., jax.Array]
 
 class Nets(NamedTuple):
     actor: ApplyActor  # (params, obs_n, goal_n) -> action
-    critic_heads: ApplyCritic  # (params, obs_n, goal_n, action) -> q of every head, [..., heads]
+    critic: ApplyCritic  # (params, obs_n, goal_n, action) -> q, [...]
     norm_clip: float
-    target_noise: float = 0.0  # std of the noise on the target action (TD3's smoothing); 0: none
-
-    def critic(self, params, obs, goal, action):
-        """Q from the first head: what the actor climbs and the diagnostics read."""
-        return self.critic_heads(params, obs, goal, action)[..., 0]
 
 
 def td_target(target_actor, target_critic, nets: Nets, norm: Normalizer, batch: Transition,
-              reward: jax.Array, done: jax.Array, gamma: float, clip_lo: float, clip_hi: float,
-              key: jax.Array | None = None):
-    """``clip(r + gamma (1 - done) min_k Q'_k(s', a'), clip_lo, clip_hi)`` with ``a' = pi'(s')``
-    (plus clipped noise ``nets.target_noise`` when ``key`` is given): the bootstrap is cut
-    where the transition reaches the goal (termination at success); with one critic head the
-    minimum is that head."""
+              reward: jax.Array, done: jax.Array, gamma: float, clip_lo: float, clip_hi: float):
+    """``clip(r + gamma (1 - done) Q'(s', pi'(s')), clip_lo, clip_hi)``: the bootstrap is cut
+    where the transition reaches the goal (termination at success)."""
     o2, g = norm(batch.next_obs, batch.goal, nets.norm_clip)
-    a2 = nets.actor(target_actor, o2, g)
-    if nets.target_noise > 0 and key is not None:
-        c = 2.5 * nets.target_noise  # TD3: sigma 0.2 clipped at 0.5
-        a2 = jnp.clip(a2 + jnp.clip(nets.target_noise * jax.random.normal(key, a2.shape), -c, c), -1.0, 1.0)
-    q2 = jnp.min(nets.critic_heads(target_critic, o2, g, a2), axis=-1)
+    q2 = nets.critic(target_critic, o2, g, nets.actor(target_actor, o2, g))
     return jax.lax.stop_gradient(jnp.clip(reward + gamma * (1.0 - done) * q2, clip_lo, clip_hi))
 
 
 def critic_loss(critic_params, target_actor, target_critic, nets: Nets, norm: Normalizer,
                 batch: Transition, reward: jax.Array, done: jax.Array, gamma: float,
-                clip_lo: float, clip_hi: float, key: jax.Array | None = None):
-    """Squared TD error against :func:`td_target`, the mean over the batch summed over heads."""
+                clip_lo: float, clip_hi: float):
+    """Mean squared TD error against :func:`td_target`."""
     o, g = norm(batch.obs, batch.goal, nets.norm_clip)
-    q = nets.critic_heads(critic_params, o, g, batch.action)
-    y = td_target(target_actor, target_critic, nets, norm, batch, reward, done, gamma, clip_lo, clip_hi, key)
-    td = q - y[:, None]
-    loss = jnp.sum(jnp.mean(td**2, axis=0))
-    return loss, {"critic_loss": jnp.mean(td[:, 0] ** 2), "q_mean": jnp.mean(q[:, 0])}
+    q = nets.critic(critic_params, o, g, batch.action)
+    y = td_target(target_actor, target_critic, nets, norm, batch, reward, done, gamma, clip_lo, clip_hi)
+    loss = jnp.mean((q - y) ** 2)
+    return loss, {"critic_loss": loss, "q_mean": jnp.mean(q)}
 
 
 def bc_loss(actor_params, nets: Nets, norm: Normalizer, expert: Transition,
@@ -67,16 +54,15 @@ def bc_loss(actor_params, nets: Nets, norm: Normalizer, expert: Transition,
 
 
 def actor_loss(actor_params, critic_params, nets: Nets, norm: Normalizer, batch: Transition,
-               expert: Transition | None, beta: jax.Array, q_filter: bool, action_l2: float,
-               use_q: bool = True):
-    """``-Q(s, pi(s, g)) + action_l2 * |pi|^2 + beta * BC`` (BC optionally Q-filtered)."""
+               expert: Transition | None, beta: jax.Array, q_filter: bool, use_q: bool = True):
+    """``-Q(s, pi(s, g)) + beta * BC`` (BC optionally Q-filtered)."""
     info = {}
     loss = jnp.zeros(())
     if use_q:
         o, g = norm(batch.obs, batch.goal, nets.norm_clip)
         pi = nets.actor(actor_params, o, g)
         q_pi = nets.critic(critic_params, o, g, pi)
-        loss = -jnp.mean(q_pi) + action_l2 * jnp.mean(pi**2)
+        loss = -jnp.mean(q_pi)
         info["actor_q_loss"] = -jnp.mean(q_pi)
     if expert is not None:
         mask = None

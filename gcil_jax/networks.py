@@ -43,17 +43,14 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """``n_heads`` independent Q(s, g, a) networks, stacked on the last axis ``[..., n_heads]``
-    (inputs already normalised).  Two heads give clipped double Q (``--twin-q``)."""
+    """Q(s, g, a) on already-normalised inputs, shape ``[...]``."""
 
     hidden: Sequence[int]
     weight_init: str = "lecun"
-    n_heads: int = 1
 
     @nn.compact
     def __call__(self, obs, goal, action):
-        x = jnp.concatenate([obs, goal, action], -1)
-        return jnp.concatenate([MLP(self.hidden, 1, weight_init=self.weight_init)(x) for _ in range(self.n_heads)], -1)
+        return MLP(self.hidden, 1, weight_init=self.weight_init)(jnp.concatenate([obs, goal, action], -1))[..., 0]
 
 
 class Discriminator(nn.Module):

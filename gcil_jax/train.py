@@ -91,13 +91,10 @@ def total_updates(cfg: Config, env: GoalEnv) -> int:
 
 
 def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
-    """Constant ``lr``, or a linear / cosine decay to ``lr * lr_final`` over the run's updates."""
+    """Constant ``lr``, or a linear decay to ``lr * lr_final`` over the run's updates."""
     if cfg.lr_decay == "none":
         return lr
-    n = total_updates(cfg, env)
-    if cfg.lr_decay == "linear":
-        return optax.linear_schedule(lr, lr * cfg.lr_final, n)
-    return optax.cosine_decay_schedule(lr, n, alpha=cfg.lr_final)
+    return optax.linear_schedule(lr, lr * cfg.lr_final, total_updates(cfg, env))
 
 
 def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> Normalizer:
@@ -157,10 +154,9 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted)."""
     cfg.validate()
     actor_mod = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
-    critic_mod = Critic(hidden=cfg.hidden, weight_init=cfg.net_init, n_heads=2 if cfg.twin_q else 1)
+    critic_mod = Critic(hidden=cfg.hidden, weight_init=cfg.net_init)
     nets = Nets(actor=lambda p, o, g: actor_mod.apply({"params": p}, o, g),
-                critic_heads=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a),
-                norm_clip=cfg.norm_clip, target_noise=cfg.target_noise)
+                critic=lambda p, o, g, a: critic_mod.apply({"params": p}, o, g, a), norm_clip=cfg.norm_clip)
     actor_tx = optax.adam(lr_schedule(cfg, env, cfg.actor_lr))
     critic_tx = optax.adam(lr_schedule(cfg, env, cfg.critic_lr))
     disc_mod = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
@@ -179,17 +175,11 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
     if use_demos and demos is None:
         raise ValueError(f"algo {cfg.algo!r} needs demonstrations")
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
-    agent_p = 0.0 if cfg.algo == "gail" else cfg.relabel_p  # GAIL: no hindsight on agent data
+    agent_p = cfg.relabel_p if cfg.method.agent_hindsight else 0.0
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
     expert_replay = cfg.expert_replay_on
-    rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
-    def feats_of(norm: Normalizer, obs, action, next_obs, goal):
-        if cfg.disc_norm:  # the actor/critic normaliser; the authors' D saw raw inputs
-            obs, goal = norm(obs, goal, cfg.norm_clip)
-            next_obs, _ = norm(next_obs, goal, cfg.norm_clip)
-        return disc_features(cfg.disc_input, obs, action, next_obs, goal)
-
-    feats = lambda norm, b: feats_of(norm, b.obs, b.action, b.next_obs, b.goal)
+    def feats(b: rb.Transition):  # D sees raw inputs, as the authors' did
+        return disc_features(cfg.disc_input, b.obs, b.action, b.next_obs, b.goal)
     capacity = buffer_capacity(cfg, env) if use_env else 1
     od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
 
@@ -216,7 +206,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # own buffers: donation-safe
         expert = rb.from_episodes(demos) if demos is not None else rb.init(1, T, od, gd, ad)
         norm = Normalizer.create(od, gd)
-        if cfg.algo == "bc":  # no environment data: normalise with the demonstrations
+        if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations
             valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]
             norm = Normalizer(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))
         return Learner(
@@ -237,14 +227,12 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
         reward = w_task * success
         if use_disc:
-            delta = cfg.delta * cfg.delta_anneal ** (learner.rollouts // rollouts_per_iter).astype(jnp.float32)
-            reward = reward + delta * gail_reward(learner.disc, disc_apply, feats(learner.norm, batch))
+            reward = reward + cfg.delta * gail_reward(learner.disc, disc_apply, feats(batch))
         return reward, success
 
     # ---------------------------------------------------------------- one update
     def update(learner: Learner, key):
         ka, ke = jax.random.split(key)
-        kt = jax.random.fold_in(key, 1)  # target smoothing only: the other draws stay as they were
         info = {}
         batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
         expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc or expert_replay else None
@@ -256,23 +244,21 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             reward, done = reward_fn(learner, batch)
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
-                batch, reward, done, gamma, clip_lo, clip_hi, kt)
+                batch, reward, done, gamma, clip_lo, clip_hi)
             upd, critic_opt = critic_tx.update(grads, critic_opt, critic)
             critic = optax.apply_updates(critic, upd)
             info.update(cinfo, reward_mean=jnp.mean(reward))
-        if cfg.algo == "bc":
+        if cfg.uses_bc and not cfg.method.bc_annealed:
             beta = jnp.ones(())
         (_, ainfo), grads = jax.value_and_grad(actor_loss, has_aux=True)(
             learner.actor, critic, nets, learner.norm, batch, expert if cfg.uses_bc else None, beta, cfg.q_filter,
-            cfg.action_l2, use_q=use_env)
+            use_q=use_env)
         upd, actor_opt = actor_tx.update(grads, learner.actor_opt, learner.actor)
         info.update(ainfo)
         if cfg.uses_bc:
             info["bc_beta"] = beta
         learner = learner.replace(actor=optax.apply_updates(learner.actor, upd), actor_opt=actor_opt,
                                   critic=critic, critic_opt=critic_opt, updates=learner.updates + 1)
-        if use_env and cfg.polyak_per_update:
-            learner = polyak_targets(learner)
         return learner, info
 
     def polyak_targets(learner: Learner) -> Learner:
@@ -286,7 +272,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, disc_agent_p)
         expert = rb.sample(learner.expert, ke, cfg.disc_batch_size, expert_p)
         (_, info), grads = jax.value_and_grad(disc_loss, has_aux=True)(
-            learner.disc, disc_apply, feats(learner.norm, agent), feats(learner.norm, expert), kg, cfg.gp_weight)
+            learner.disc, disc_apply, feats(agent), feats(expert), kg, cfg.gp_weight)
         upd, disc_opt = disc_tx.update(grads, learner.disc_opt, learner.disc)
         return learner.replace(disc=optax.apply_updates(learner.disc, upd), disc_opt=disc_opt), info
 
@@ -309,7 +295,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
             info.update(jax.tree.map(jnp.mean, dinfo))
         learner, uinfo = jax.lax.scan(update, learner, jax.random.split(k_upd, cfg.updates_per_cycle))
         info.update(jax.tree.map(jnp.mean, uinfo))
-        if use_env and not cfg.polyak_per_update:
+        if use_env:  # once per cycle, as in the authors' code
             learner = polyak_targets(learner)
         return learner, info
 
@@ -386,7 +372,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns
         return out
 
     def disc_logit(learner, obs, action, next_obs, goal):
-        return disc_apply(learner.disc, feats_of(learner.norm, obs, action, next_obs, goal))
+        return disc_apply(learner.disc, disc_features(cfg.disc_input, obs, action, next_obs, goal))
 
     def target(learner, batch):
         reward, done = reward_fn(learner, batch)

@@ -19,7 +19,7 @@ from gcil_jax.config import Config
 
 # Tiny networks and short schedules: the suite must stay fast on 2 CPU cores.
 TINY = Config(algo="her", hidden=(32, 32), disc_hidden=(32, 32), disc_updates_per_cycle=2, n_envs=2, updates_per_cycle=4, cycles_per_chunk=2, chunks_per_iter=2,
-              batch_size=32, expert_batch_size=16, buffer_episodes=40, n_demos=4, schedule="custom", lr_decay="none",
+              batch_size=32, expert_batch_size=16, buffer_episodes=40, n_demos=4, recipe="custom", lr_decay="none",
               total_steps=2 * 2 * 2 * 2 * 300)  # two iterations
 
 

@@ -32,13 +32,12 @@ def test_total_updates_rounds_up_to_whole_iterations(env):
     assert train_lib.total_updates(tiny(algo="bc", total_steps=17), env) == math.ceil(17 / 16) * 16
 
 
-@pytest.mark.parametrize("kind", ["linear", "cosine"])
-def test_lr_decay_reaches_the_final_fraction_at_the_last_update(env, kind):
-    cfg = tiny(lr_decay=kind, lr_final=0.1)
+def test_lr_decay_reaches_the_final_fraction_at_the_last_update(env):
+    cfg = tiny(lr_decay="linear", lr_final=0.1)
     n = train_lib.total_updates(cfg, env)
     sched = train_lib.lr_schedule(cfg, env, 1e-3)
     assert float(sched(0)) == pytest.approx(1e-3)
-    assert float(sched(n // 2)) == pytest.approx(5.5e-4, rel=1e-3)  # both pass the midpoint halfway
+    assert float(sched(n // 2)) == pytest.approx(5.5e-4, rel=1e-3)  # the midpoint halfway
     assert float(sched(n)) == pytest.approx(1e-4, rel=1e-4)
     assert train_lib.lr_schedule(tiny(), env, 1e-3) == 1e-3
 
@@ -99,9 +98,9 @@ def test_report_gathers_summaries(tmp_path):
     out = figures.report(str(tmp_path / "figures"), str(tmp_path / "docs" / "RESULTS.md"))
     text = open(out).read()
     assert "fig3 — four_rooms" in text and "../figures/four_rooms/fig3_quick/curves.png" in text
-    # the summary table names each run's version, the schedule preset included
+    # the summary table names each run's version, the recipe included
     assert "| four_rooms | fig3 | quick | goalGAIL beats HER and GAIL: holds (x) |" in text
-    assert "| four_rooms | fig3 | full, `paper` preset | goalGAIL beats HER and GAIL: holds (y) |" in text
+    assert "| four_rooms | fig3 | full, `paper` recipe | goalGAIL beats HER and GAIL: holds (y) |" in text
 
 
 def test_figure_cli_rejects_bad_input(capsys):
@@ -118,18 +117,18 @@ def test_figure_cli_rejects_bad_input(capsys):
     assert figures.base_config("four_rooms", True, None, None, "paper", 0.15).eval_noise == 0.15
 
 
-def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
+def test_defaults_are_the_tuned_recipe_and_figures_keep_fast():
     import dataclasses
 
     from gcil_jax.cli import _train_config, parser as build_parser
-    from gcil_jax.config import Config, with_schedule
+    from gcil_jax.config import Config
 
     cfg = _train_config(build_parser().parse_args(["train"]))
-    assert cfg == with_schedule(Config(), "tuned") and cfg.schedule == "tuned"
+    assert cfg == Config() and cfg.recipe == "tuned"
     assert cfg.hidden == (128, 128) and cfg.lr_decay == "linear" and cfg.total_steps == 2_400_000
     assert cfg.disc_relabel_p == 0.0
-    fast = _train_config(build_parser().parse_args(["train", "--schedule", "fast"]))
-    assert fast.hidden == (64, 64) and fast.lr_decay == "none" and fast.schedule == "fast"
+    fast = _train_config(build_parser().parse_args(["train", "--recipe", "fast"]))
+    assert fast.hidden == (64, 64) and fast.lr_decay == "none" and fast.recipe == "fast"
     assert fast.disc_relabel_p is None
     # a config.json saved before lr_decay / disc_relabel_p / expert_replay / train_success existed
     # keeps the behaviour it was run with
@@ -141,30 +140,31 @@ def test_defaults_are_the_tuned_preset_and_figures_keep_fast():
     init = _train_config(build_parser().parse_args(["train", "--net-init", "glorot", "--disc-init", "orthogonal",
                                                     "--goal-norm", "desired"]))
     assert (init.net_init, init.disc_init, init.goal_norm) == ("glorot", "orthogonal", "desired")
-    paper = _train_config(build_parser().parse_args(["train", "--schedule", "paper"]))
-    assert (paper.net_init, paper.disc_init, paper.goal_norm, paper.reward_mix, paper.schedule) == (
+    paper = _train_config(build_parser().parse_args(["train", "--recipe", "paper"]))
+    assert (paper.net_init, paper.disc_init, paper.goal_norm, paper.reward_mix, paper.recipe) == (
         "glorot", "orthogonal", "auto", "original", "paper")
     assert (cfg.net_init, cfg.disc_init, cfg.goal_norm) == ("lecun", "lecun", "achieved")  # the default keeps flax's
     assert paper.goal_norm_desired and not dataclasses.replace(paper, algo="her").goal_norm_desired
-    # the paper preset follows the authors' per-task update counts (Fetch: 40 + 20 per cycle) and stays "paper"
-    fetch = _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place"]))
-    assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.schedule) == (40, 20, "paper")
-    # ... and on Pick & Place the authors' other Fetch settings, with D unpenalised (docs/HISTORY.md, "Session 14")
+    # the paper recipe follows the authors' per-task update counts (Fetch: 40 + 20 per cycle)
+    fetch = _train_config(build_parser().parse_args(["train", "--recipe", "paper", "--env", "fetch_pick_and_place"]))
+    assert (fetch.updates_per_cycle, fetch.disc_updates_per_cycle, fetch.recipe) == (40, 20, "paper")
+    # ... and on Pick & Place the authors' other Fetch settings; the tuned recipe drops D's penalty
     assert (fetch.gamma, fetch.expert_relabel_p, fetch.expert_replay, fetch.full_episodes, fetch.sample_window,
-            fetch.gp_weight) == (0.99, 0.8, True, True, 50, 0.0)
-    assert _train_config(build_parser().parse_args(["train", "--schedule", "paper", "--env", "fetch_pick_and_place",
-                                                    "--gp-weight", "10"])).schedule == "custom"
+            fetch.gp_weight) == (0.99, 0.8, True, True, 50, 10.0)
+    tuned = _train_config(build_parser().parse_args(["train", "--env", "fetch_pick_and_place"]))
+    assert (tuned.gp_weight, tuned.reward_mix, tuned.recipe) == (0.0, "original", "tuned")
     assert (paper.updates_per_cycle, paper.disc_updates_per_cycle) == (200, 100)
     assert figures.base_config("fetch_stack_two", False, None, None, "paper").updates_per_cycle == 40
     # --gamma overrides the task's discount; 1 (no discount: unbounded returns) is refused
     assert _train_config(build_parser().parse_args(["train", "--gamma", "0.99"])).gamma == 0.99
     assert cfg.gamma is None
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--gamma", "1"])
     with pytest.raises(ValueError, match="gamma must be in"):
-        _train_config(build_parser().parse_args(["train", "--gamma", "1"]))
-    # a flag that leaves the preset marks the run custom
-    assert _train_config(build_parser().parse_args(["train", "--schedule", "fast", "--lr-decay", "linear"])).schedule == "custom"
+        dataclasses.replace(cfg, gamma=1.0).validate()
     # the committed figure runs were made with `fast` (2x64, constant rates): the runner must still build them
-    base = figures.base_config("four_rooms", False, None, None, "fast")
+    base = figures.base_config("four_rooms", False, None, None, None)
+    assert base.recipe == "fast"
     assert dataclasses.replace(base, seeds=1, total_steps=fast.total_steps) == fast
 
 
@@ -248,7 +248,7 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
     seen = {}
     monkeypatch.setattr(compare, "run_variants", lambda variants, out: seen.update(variants=variants) or {})
     monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
-    compare.main(["--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--schedule", "paper",
+    compare.main(["--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--recipe", "paper",
                   "--seeds", "2", "g:algo=goalgail"])
     (label, base), = seen["variants"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
     assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
@@ -258,7 +258,7 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
                       (["g:algo=her,gamma=2"], "variant 'g'"),
                       (["g:env=block_pusher"], "once for all variants"),
                       (["g:gamma=abc"], "not a valid"), (["g:nofield=1"], "unknown config field"),
-                      (["g:expert_replay=ture"], "not a valid"), (["g:delta=-1"], "delta must be >= 0"),
+                      (["g:expert_replay=ture"], "not a valid"), (["g:delta=-1"], "delta must be in [0, 1]"),
                       (["g:demo_eps=2"], "demo-eps must be in [0, 1]"), (["g:disc_lr=0"], "disc-lr must be > 0")):
         seen.clear()
         with pytest.raises(SystemExit):

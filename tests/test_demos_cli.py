@@ -163,7 +163,7 @@ def test_more_cli_errors_are_one_line(tmp_path, capsys):
                             (["bench", "--env", "four_rooms,block_pusher"], 1, "takes one --env"),
                             (["train", "--env", "mars"], 2, "invalid choice"),
                             (["train", "--total-steps", "0"], 2, "must be >= 1"),
-                            (["train", "--devices", "-1"], 1, "devices must be >= 0")):
+                            (["train", "--devices", "-1"], 2, "devices must be >= 0")):
         try:
             rc = main(argv)
         except SystemExit as e:  # argparse
@@ -231,7 +231,7 @@ def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
 def test_help_explains_every_flag():
     r = _cli("train", "--help")
     assert r.returncode == 0
-    for flag in ("--env", "--algo", "--seeds", "--demos", "--total-steps", "--out", "--resume", "--schedule",
+    for flag in ("--env", "--algo", "--seeds", "--demos", "--total-steps", "--out", "--resume", "--recipe", "--config", "--print-config",
                  "--q-filter", "--no-expert-relabel", "--eval-noise", "--tensorboard"):
         assert flag in r.stdout
     import tomllib

@@ -129,10 +129,9 @@ def _np_disc_logit(params, x):
 
 @pytest.mark.parametrize("mix, w_task", [("paper", 0.7), ("original", 0.0), ("capped", 1.0)])
 def test_reward_against_a_numpy_oracle(env, demos, mix, w_task):
-    """r = w_task * 1[goal == next achieved goal] + delta * anneal^k * log(sigmoid(D(s, s', g)) + 1e-8),
+    """r = w_task * 1[goal == next achieved goal] + delta * log(sigmoid(D(s, s', g)) + 1e-8),
     on demo transitions with a freshly initialised D (no chunk to compile)."""
-    cfg = tiny(algo="goalgail", reward_mix=mix, delta=0.3, delta_anneal=0.5, disc_input="ssg",
-               train_success="exact")
+    cfg = tiny(algo="goalgail", reward_mix=mix, delta=0.3, disc_input="ssg", train_success="exact")
     fns = make_train(cfg, env, demos)
     one = jax.tree.map(lambda x: x[0], fns.init(jnp.arange(1)))
     batch = rb.sample(one.expert, jax.random.PRNGKey(3), 128, 0.0)
@@ -140,13 +139,9 @@ def test_reward_against_a_numpy_oracle(env, demos, mix, w_task):
     batch = batch._replace(goal=jnp.where(hit[:, None], batch.next_ag, batch.goal + 3.0))
     x = np.concatenate([np.asarray(batch.obs), np.asarray(batch.next_obs), np.asarray(batch.goal)], -1)
     log_d = np.log(1.0 / (1.0 + np.exp(-_np_disc_logit(one.disc, x))) + 1e-8)
-    rollouts_per_iter = cfg.n_envs * cfg.cycles_per_chunk * cfg.chunks_per_iter
-    for k in (0, 2):
-        at = one.replace(rollouts=jnp.asarray(k * rollouts_per_iter, jnp.int32))
-        r, done = fns.reward(at, batch)
-        np.testing.assert_array_equal(np.asarray(done), hit.astype(np.float32))
-        want = w_task * hit + 0.3 * 0.5 ** k * log_d
-        np.testing.assert_allclose(np.asarray(r), want, rtol=1e-4, atol=1e-5)
+    r, done = fns.reward(one, batch)
+    np.testing.assert_array_equal(np.asarray(done), hit.astype(np.float32))
+    np.testing.assert_allclose(np.asarray(r), w_task * hit + 0.3 * log_d, rtol=1e-4, atol=1e-5)
 
 
 def test_state_only_demos_train_goalgail_and_ignore_actions(tmp_path, env, demos):

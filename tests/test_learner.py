@@ -43,41 +43,6 @@ def test_td_error_falls_on_a_fixed_batch(env):
     assert float(loss(p)) < 0.2 * first
 
 
-def test_twin_q_target_is_the_smaller_head_and_target_noise_is_clipped(env):
-    """--twin-q: two independently initialised heads, TD target from their minimum (a plain
-    NumPy minimum here), one head's parameters laid out as before (old checkpoints load).
-    --target-noise: with a stand-in critic that returns the target action's first
-    component, the target is that component plus noise of the given std, clipped at 2.5 std
-    and to the action bounds; without a key there is no noise."""
-    fns = make_train(tiny(twin_q=True), env, None)
-    L = _one_seed(fns.init(jnp.arange(1)))
-    assert set(L.critic) == {"MLP_0", "MLP_1"}
-    assert set(_one_seed(make_train(tiny(), env, None).init(jnp.arange(1))).critic) == {"MLP_0"}
-    eps, _ = collect_episodes(env, noisy_expert(env, 0.5, 0.5), jax.random.PRNGKey(0), 8)
-    batch = rb.sample(rb.add(rb.init(8, env.horizon, 2, 2, 2), eps), jax.random.PRNGKey(1), 256, 0.8)
-    reward = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
-    nets = fns.nets
-    o2, g = L.norm(batch.next_obs, batch.goal, nets.norm_clip)
-    heads = np.asarray(nets.critic_heads(L.target_critic, o2, g, nets.actor(L.target_actor, o2, g)))
-    assert heads.shape == (256, 2) and np.abs(heads[:, 0] - heads[:, 1]).max() > 1e-3
-    y = np.asarray(td_target(L.target_actor, L.target_critic, nets, L.norm, batch, reward, reward, 0.9, -10.0, 1.0))
-    r = np.asarray(reward)
-    np.testing.assert_allclose(y, np.clip(r + 0.9 * (1 - r) * heads.min(-1), -10.0, 1.0), atol=1e-5)
-    assert (y < np.clip(r + 0.9 * (1 - r) * heads.max(-1), -10.0, 1.0) - 1e-4).any()  # the minimum, not the maximum
-
-    probe = nets._replace(critic_heads=lambda p, o, g, a: a[..., :1], target_noise=0.2)
-    pi0 = np.asarray(nets.actor(L.target_actor, o2, g))[:, 0]
-    zero = jnp.zeros(256)
-    target = lambda key: np.asarray(td_target(L.target_actor, None, probe, L.norm, batch, zero, zero, 1.0,  # noqa: E731
-                                              -10.0, 10.0, key))
-    np.testing.assert_allclose(target(None), pi0, atol=1e-6)
-    noisy = np.concatenate([target(jax.random.PRNGKey(k)) for k in range(8)])
-    base = np.tile(pi0, 8)
-    assert np.abs(noisy).max() <= 1.0 and np.abs(noisy - base).max() <= 0.5 + 1e-6
-    inside = np.abs(base) < 0.4  # away from the action bounds the noise is visible whole
-    assert inside.sum() > 100 and 0.17 < np.std((noisy - base)[inside]) < 0.23
-
-
 def _train_bc(env, demos, relabel: bool, updates: int):
     cfg = tiny(algo="bc", hidden=(128, 128), actor_lr=1e-3, updates_per_cycle=250, cycles_per_chunk=4,
                expert_batch_size=128, expert_relabel=relabel)
@@ -179,7 +144,7 @@ def test_q_filter_keeps_bc_only_where_the_expert_action_beats_the_policy():
     n, od, gd, ad = 12, 3, 2, 2
     best = np.array([0.5, -0.5], np.float32)  # the critic's favourite action
     nets = Nets(actor=lambda p, o, g: jnp.broadcast_to(p, o.shape[:-1] + (ad,)),
-                critic_heads=lambda p, o, g, a: -jnp.sum((a - best) ** 2, -1, keepdims=True), norm_clip=5.0)
+                critic=lambda p, o, g, a: -jnp.sum((a - best) ** 2, -1), norm_clip=5.0)
     pi = jnp.asarray([0.2, -0.2], jnp.float32)
     exp_a = rng.uniform(-1, 1, (n, ad)).astype(np.float32)
     mk = lambda a: rb.Transition(obs=jnp.asarray(rng.normal(size=(n, od)), jnp.float32), action=jnp.asarray(a),
@@ -192,7 +157,7 @@ def test_q_filter_keeps_bc_only_where_the_expert_action_beats_the_policy():
     assert 0 < keep.sum() < n  # both kinds of rows present
     err = np.sum((np.asarray(pi) - exp_a) ** 2, -1)
     for q_filter, bc_want in ((True, err[keep].mean()), (False, err.mean())):
-        loss, info = actor_loss(pi, None, nets, norm, batch, expert, jnp.asarray(0.5), q_filter, 0.0)
+        loss, info = actor_loss(pi, None, nets, norm, batch, expert, jnp.asarray(0.5), q_filter)
         np.testing.assert_allclose(float(info["bc_loss"]), bc_want, rtol=1e-5)
         np.testing.assert_allclose(float(info["actor_q_loss"]), -q(np.asarray(pi)), rtol=1e-5)
         np.testing.assert_allclose(float(loss), -q(np.asarray(pi)) + 0.5 * bc_want, rtol=1e-5)

@@ -206,9 +206,9 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     assert rows[-1]["env_steps"] == (done + 1) * 2400
 
 
-@pytest.mark.parametrize("per_update, polyak", [(True, 0.0), (False, 1.0)])
-def test_polyak_targets(env, per_update, polyak):
-    fns = tr.make_train(tiny(algo="her", polyak=polyak, polyak_per_update=per_update), env, None)
+@pytest.mark.parametrize("polyak", [0.0, 1.0])
+def test_polyak_targets(env, polyak):
+    fns = tr.make_train(tiny(algo="her", polyak=polyak), env, None)
     L0 = fns.init(jnp.arange(1))
     init_target = jax.tree.map(np.asarray, L0.target_critic)
     L, _ = fns.chunk(L0)

@@ -1,0 +1,149 @@
+"""Recipes, the methods table and the configuration as one source (no training here)."""
+import dataclasses
+import glob
+import json
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from gcil_jax import recipes
+from gcil_jax.cli import _train_config, main, parser
+from gcil_jax.config import FIELDS, Config, RemovedOptionError, upgrade
+from gcil_jax.driver import load_run_config
+from gcil_jax.methods import ALGOS, METHODS
+
+ROOT = Path(__file__).parents[1]
+
+# Every result row the README reports with `gcil-jax train --env E --algo A`: the committed run
+# directories that produced it.
+RESULT_ROWS = [
+    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail"),
+    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12"),
+    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail"),
+    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail_s12"),
+    ("block_pusher", "her", "results/block_pusher_authors/logs/her"),
+    ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
+    ("fetch_pick_and_place", "her", "results/fetch_pick_and_place_gp0/logs/her"),
+    ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
+    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_paper/logs/goalgail_gp0_partial"),
+]
+RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
+
+
+def _settings(cfg: Config) -> dict:
+    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in RUN_ONLY}
+
+
+@pytest.mark.parametrize("env,algo,run_dir", RESULT_ROWS)
+def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir):
+    logged = load_run_config(str(ROOT / run_dir))
+    cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo]))
+    assert cfg.recipe == recipes.default_name(env)
+    assert _settings(cfg) == _settings(logged)
+
+
+def test_four_rooms_default_is_the_base_and_figures_use_fast():
+    cfg = _train_config(parser().parse_args(["train"]))
+    assert _settings(cfg) == _settings(Config()) and cfg.recipe == "tuned"
+    fast = recipes.resolve("four_rooms", purpose="experiments")
+    assert fast.recipe == "fast" and fast.hidden == (64, 64) and fast.lr_decay == "none"
+    assert fast.disc_relabel_p is None  # "auto": the policy's
+    paper = recipes.resolve("four_rooms", "paper")
+    assert (paper.n_envs, paper.updates_per_cycle, paper.hidden, paper.net_init, paper.reward_mix) == (
+        1, 200, (256, 256), "glorot", "original")
+    # Fetch's paper recipe is the authors' Fetch code: gradient penalty 10, capped reward
+    pnp = recipes.resolve("fetch_pick_and_place", "paper")
+    assert (pnp.updates_per_cycle, pnp.disc_updates_per_cycle, pnp.gp_weight, pnp.reward_mix) == (40, 20, 10.0, "capped")
+
+
+def test_layers_flags_over_config_file_over_recipe(tmp_path):
+    f = tmp_path / "part.toml"
+    f.write_text('[learner]\nactor_lr = 0.0005\nhidden = [48, 48]\n[method]\ndelta = 0.2\n')
+    cfg = _train_config(parser().parse_args(["train", "--env", "block_pusher", "--config", str(f), "--delta", "0.4"]))
+    assert cfg.actor_lr == 5e-4 and cfg.delta == 0.4 and cfg.hidden == (48, 48) == cfg.disc_hidden
+    assert cfg.total_steps == 650_000 and cfg.recipe == "tuned"  # the rest from the recipe
+    with pytest.raises(ValueError, match="unknown recipe 'nope' for four_rooms"):
+        _train_config(parser().parse_args(["train", "--recipe", "nope"]))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[learner]\nwidth = 3\n")
+    with pytest.raises(ValueError, match="unknown config keys: width"):
+        _train_config(parser().parse_args(["train", "--config", str(bad)]))
+
+
+def test_print_config_round_trip(tmp_path, capsys):
+    argv = ["train", "--env", "fetch_pick_and_place", "--algo", "gail", "--seed", "3", "--gamma", "auto"]
+    assert main(argv + ["--print-config"]) == 0
+    text = capsys.readouterr().out
+    assert "[discriminator]" in text and 'gamma = "auto"' in text
+    f = tmp_path / "cfg.toml"
+    f.write_text(text)
+    assert main(["train", "--config", str(f), "--print-config"]) == 0
+    assert capsys.readouterr().out == text
+    again = _train_config(parser().parse_args(["train", "--config", str(f)]))
+    assert again == _train_config(parser().parse_args(argv))
+
+
+def test_every_field_has_a_section_help_and_a_flag():
+    help_text = parser()._subparsers._group_actions[0].choices["train"].format_help()
+    for name, f in FIELDS.items():
+        assert f.metadata["section"] and f.metadata["help"], name
+        if name not in ("recipe_version",):
+            assert f"--{name.replace('_', '-')}" in help_text, name
+    assert "discriminator: the discriminator" in help_text  # grouped by section
+
+
+def test_range_and_choice_errors_come_from_the_metadata():
+    with pytest.raises(ValueError, match="delta must be in \\[0, 1\\], got 5"):
+        dataclasses.replace(Config(), delta=5.0).validate()
+    with pytest.raises(ValueError, match="unknown lr-decay 'cosine'"):
+        dataclasses.replace(Config(), lr_decay="cosine").validate()
+    with pytest.raises(SystemExit):
+        parser().parse_args(["train", "--gamma", "1"])
+
+
+def test_methods_table():
+    assert set(ALGOS) == {"goalgail", "gail", "her", "bc", "bc_her"}
+    row = lambda m: (m.uses_env, m.uses_demos, m.agent_hindsight, m.disc_reward, m.bc_loss, m.bc_annealed)  # noqa: E731
+    assert row(METHODS["goalgail"]) == (True, True, True, True, False, False)
+    assert row(METHODS["gail"]) == (True, True, False, True, False, False)
+    assert row(METHODS["her"]) == (True, False, True, False, False, False)
+    assert row(METHODS["bc"]) == (False, True, False, False, True, False)
+    assert row(METHODS["bc_her"]) == (True, True, True, False, True, True)
+    assert [m for m in ALGOS if METHODS[m].expert_replay_allowed] == ["goalgail", "gail", "bc_her"]
+
+
+def test_no_module_compares_the_method_name():
+    pattern = re.compile(r"""(?<!for )\balgo\s*(==|!=|\bin\b|\bnot in\b)\s*[("'\[]|["'](goalgail|gail|her|bc|bc_her)["']\s*(==|!=|in)\s*\w*algo""")
+    offenders = []
+    for path in glob.glob(str(ROOT / "gcil_jax" / "**" / "*.py"), recursive=True) + \
+            glob.glob(str(ROOT / "envs" / "*.py")) + glob.glob(str(ROOT / "experiments" / "*.py")):
+        if path.endswith(os.path.join("gcil_jax", "methods.py")):
+            continue
+        for i, line in enumerate(open(path), 1):
+            if pattern.search(line):
+                offenders.append(f"{path}:{i}: {line.strip()}")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_old_run_directories_load(tmp_path):
+    dirs = [os.path.dirname(p) for p in glob.glob(str(ROOT / "results" / "**" / "config.json"), recursive=True)]
+    assert len(dirs) >= 30
+    refused = 0
+    for d in dirs:
+        cfg = load_run_config(d)  # reading and plotting an old run's logs always works
+        assert cfg.validate() is cfg
+        try:
+            load_run_config(d, rebuild=True)
+        except Exception as e:  # a removed option: cannot be rebuilt, and says so
+            assert "no longer has" in str(e), (d, e)
+            refused += 1
+    assert 1 <= refused <= 6
+    old = json.loads((ROOT / RESULT_ROWS[0][2] / "config.json").read_text())
+    assert old["schedule"] == "paper" and upgrade(old)["recipe"] == "paper" and upgrade(old)["recipe_version"] == 0
+    with pytest.raises(RemovedOptionError, match="twin-q True"):
+        upgrade(dict(old, twin_q=True), strict=True)
