@@ -21,7 +21,7 @@ Each writes into ``--out`` (default ``results/figures/ENV/NAME[_quick]``): ``run
 curves dashed where they exist), and ``summary.json`` / ``summary.md`` (command, machine,
 wall-clock, a table, and one line saying whether the paper's claim holds in this
 measurement).  ``python -m experiments.figures report`` gathers every summary into
-``docs/RESULTS.md``.
+``docs/figures.md``.
 """
 from __future__ import annotations
 
@@ -110,10 +110,10 @@ def identical_run(out: str, cfg: Config) -> str | None:
 
 
 def _n_iters(cfg: Config) -> int:
-    from gcil_jax import train as train_lib
+    from gcil_jax import learner as budget
     from gcil_jax.config import make_env
 
-    return train_lib.n_iters(cfg, make_env(cfg))
+    return budget.n_iters(cfg, make_env(cfg))
 
 
 def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
@@ -229,7 +229,7 @@ def _table(res: dict[str, list[dict]], n_cols: int = 6) -> str:
 
 
 def run_figure(name: str, env: str, out: str, base: Config, command: str, log=print) -> dict:
-    from gcil_jax import train as train_lib
+    from gcil_jax import learner as budget
     from gcil_jax.config import make_env
 
     if name in ("fig2", "fig6") and env != "four_rooms":
@@ -243,7 +243,7 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
     for label, kw in variants(name, env):
         cfg = variant_config(base, kw)
         if not cfg.uses_env:  # no env steps: as many updates as the env methods make in the budget
-            cfg = dataclasses.replace(cfg, total_steps=train_lib.total_updates(base, base_env))
+            cfg = dataclasses.replace(cfg, total_steps=budget.total_updates(base, base_env))
         run_dir = identical_run(out, cfg) or os.path.join(out, "runs", label)
         if os.path.exists(os.path.join(run_dir, "config.json")) and not _same_config(run_dir, cfg):
             raise ValueError(f"{run_dir} holds a run with another configuration (other --seeds, --total-steps or "
@@ -308,7 +308,7 @@ def summary_md(s: dict, out: str) -> str:
     return "\n".join(lines)
 
 
-def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
+def report(root: str = "results/figures", out: str = "docs/figures.md") -> str:
     """Gather every ``summary.json`` under ``root`` into one Markdown page."""
     paths = sorted(glob.glob(os.path.join(root, "*", "*", "summary.json")))
     if not paths:  # never replace the report with an empty one (a mistyped --root)
@@ -362,7 +362,7 @@ def report(root: str = "results/figures", out: str = "docs/RESULTS.md") -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="experiments.figures", description="Reproduce one of the paper's figures.")
-    p.add_argument("name", choices=FIGURES + ("all", "report"), help="figure to run; all = every figure; report = write docs/RESULTS.md")
+    p.add_argument("name", choices=FIGURES + ("all", "report"), help="figure to run; all = every figure; report = write docs/figures.md")
     p.add_argument("--env", default="four_rooms", help=f"task, comma-separated, or all ({', '.join(ENVS)}); default four_rooms")
     p.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
     p.add_argument("--seeds", type=int, default=None, help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")

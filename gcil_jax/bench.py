@@ -17,7 +17,8 @@ import jax.numpy as jnp
 from gcil_jax.config import Config, make_env
 from gcil_jax.recipes import resolve
 from gcil_jax.demos import generate
-from gcil_jax.train import make_train, padded_seeds, seed_devices
+from gcil_jax.sharding import padded_seeds, seed_devices
+from gcil_jax.train import make_train
 
 
 def _flops(fn, *args) -> float:

@@ -1,20 +1,13 @@
 """The Python driver: chunks in a loop; progress, evaluation, logs, plots, checkpoints.
 
 Everything numeric happens inside the compiled chunk; this loop only moves small metric
-dictionaries to the host.  A run directory holds::
-
-    config.json        resolved configuration
-    metrics.csv/.jsonl one row per iteration
-    coverage.png       coverage curve (per seed and mean)
-    checkpoints/       orbax checkpoints of the full learner state
-    tb/                TensorBoard events (with --tensorboard)
+dictionaries to the host.  The run directory's files: :mod:`gcil_jax.rundir`; building and
+restoring the program: :mod:`gcil_jax.runs`.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
-import json
 import os
 import shutil
 import signal
@@ -22,19 +15,16 @@ import time
 from typing import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
-from gcil_jax import demos as dm
-from gcil_jax.config import Config, make_env, upgrade
-from gcil_jax import train as train_lib
-from gcil_jax.train import make_train
-
-
-class TrainingError(RuntimeError):
-    """A run cannot go on (diverged, bad resume directory, ...); the message says why."""
+from gcil_jax import learner as budget
+from gcil_jax import sharding
+from gcil_jax.config import Config, make_env
+from gcil_jax.plots import coverage_curve
+from gcil_jax.rundir import TrainingError, load_run_config, read_rows, write_rows  # noqa: F401  (the public names)
+from gcil_jax.runs import build, check_buffer_fits, evaluate_run, load_demos, restore_run, seed_ids  # noqa: F401
 
 
 @dataclasses.dataclass
@@ -51,97 +41,53 @@ class RunResult:
     status: str  # "done" | "interrupted" | "stopped"
 
 
-def load_demos(cfg: Config, env):
-    if not cfg.uses_demos:
-        return None
-    if cfg.demos:
-        eps, _ = dm.load(cfg.demos, env, require_actions=cfg.needs_actions,
-                         what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
-                         + (" --expert-replay" if cfg.expert_replay_on else ""))
-        return dm.sampled_part(eps, False, cfg.sample_window)
-    demos = dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
-    return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
-
-
-def build(cfg: Config, env=None):
-    env = make_env(cfg) if env is None else env
-    demos = load_demos(cfg, env)
-    fns = make_train(cfg, env, demos)
-    return env, demos, fns
-
-
-def memory_limit() -> int | None:
-    """Bytes the learner may use: the accelerator's memory, or this machine's RAM on a CPU
-    (None where neither can be read)."""
-    dev = jax.local_devices()[0]
-    if dev.platform != "cpu":
-        stats = dev.memory_stats() or {}
-        return stats.get("bytes_limit")
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def check_buffer_fits(cfg: Config, env) -> None:
-    """Refuse a replay buffer larger than the memory it would live in, before allocating it."""
-    if not cfg.uses_env:
-        return
-    shapes = jax.eval_shape(lambda: rb.init(train_lib.buffer_capacity(cfg, env), env.horizon, env.obs_dim,
-                                            env.goal_dim, env.act_dim))
-    total = rb.nbytes(shapes) * train_lib.padded_seeds(cfg)
-    cpu = jax.local_devices()[0].platform == "cpu"
-    # CPU devices share the RAM; an accelerator holds its share of the seeds in its own memory
-    need = total if cpu else total // len(train_lib.seed_devices(cfg))
-    limit = memory_limit()
-    if limit is not None and need > limit:
-        raise TrainingError(f"the replay buffer ({train_lib.buffer_capacity(cfg, env):,} episodes x "
-                            f"{env.horizon + 1} steps per seed) needs {need / 2**30:.1f} GiB, more than the "
-                            f"{limit / 2**30:.1f} GiB of {'RAM' if cpu else 'memory per device'} here: "
-                            "lower --buffer-episodes (or --seeds)")
-
-
-def _seed_ids(cfg: Config):
-    return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
-
-
 def _as_f32(a: np.ndarray) -> np.ndarray:
     return a.astype(np.float32) if np.issubdtype(a.dtype, np.floating) else a
 
 
-ROW_KEYS = ("iteration", "env_steps", "coverage")
+def metrics_row(cfg: Config, fns, learner, it: int, infos: list[dict]) -> dict:
+    """Iteration ``it``'s metrics row: evaluation per seed and mean (coverage and the task's
+    companions: Block Pusher's goal_coverage, Pick & Place's coverage_50), the mean of the
+    iteration's chunk infos, and the evaluation's wall time."""
+    te = time.perf_counter()
+    metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
+    eval_s = time.perf_counter() - te
+    row = {"iteration": it, "env_steps": int(np.asarray(learner.env_steps)[0]),
+           "updates": int(np.asarray(learner.updates)[0]), "coverage": float(metrics["coverage"].mean())}
+    row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(metrics["coverage"])})
+    for name, vals in metrics.items():
+        if name != "coverage":
+            row[name] = float(vals.mean())
+            row.update({f"{name}_seed{cfg.seed + i}": float(c) for i, c in enumerate(vals)})
+    row.update({k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]})
+    row["eval_s"] = round(eval_s, 3)
+    return row
 
 
-def read_rows(path: str) -> list[dict]:
-    """A run's ``metrics.jsonl``: one JSON object per evaluated iteration (none if the file
-    is absent); ``ValueError`` naming the line for anything else."""
-    if not os.path.exists(path):
-        return []
-    rows = []
-    with open(path) as f:
-        for i, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError as e:
-                raise ValueError(f"{path}, line {i}: not JSON ({e})") from None
-            if not isinstance(r, dict) or any(k not in r for k in ROW_KEYS):
-                raise ValueError(f"{path}, line {i}: not a metrics row (needs {', '.join(ROW_KEYS)})")
-            rows.append(r)
-    return rows
+def _resume(cfg: Config, out: str, mgr, learner, n_dev: int, log):
+    """The learner, checkpoint meta and metrics rows a resumed run continues from."""
+    if ckpt.latest_step(mgr) is None:
+        raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
+    learner, meta = ckpt.restore(mgr, learner, seeds=cfg.seeds)
+    rows = [r for r in read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
+    write_rows(out, rows)
+    log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
+        f"({int(np.asarray(learner.env_steps)[0])} env steps)")
+    if meta.get("devices", n_dev) != n_dev:  # older checkpoints do not say
+        log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
+            f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
+            f"run (pass --devices {meta['devices']} to keep the split)")
+    return learner, meta, rows
 
 
-def _write_rows(out: str, rows: list[dict]) -> None:
-    with open(os.path.join(out, "metrics.jsonl"), "w") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
-    if rows:
-        keys = list(dict.fromkeys(k for r in rows for k in r))  # a resumed older run gains columns
-        with open(os.path.join(out, "metrics.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys, restval="")
-            w.writeheader()
-            w.writerows(rows)
+def _clear_run_dir(out: str, ckpt_dir: str, old_run: bool):
+    """A fresh run's folder: an old run's checkpoints and metrics removed; a new checkpoint manager."""
+    if old_run:
+        shutil.rmtree(ckpt_dir)
+    for name in ("metrics.jsonl", "metrics.csv"):
+        if os.path.exists(os.path.join(out, name)):
+            os.remove(os.path.join(out, name))
+    return ckpt.manager(ckpt_dir)
 
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
@@ -158,7 +104,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     the old run).
     """
     cfg.validate()
-    train_lib.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
+    sharding.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
     cfg_path = os.path.join(out, "config.json")
     ckpt_dir = os.path.join(out, "checkpoints")
     old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
@@ -173,26 +119,16 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     env = make_env(cfg)
     check_buffer_fits(cfg, env)
     env, demos, fns = build(cfg, env)
-    full_iters = train_lib.n_iters(cfg, env)
+    full_iters = budget.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
     mgr = ckpt.manager(ckpt_dir) if resume else None
 
-    learner = fns.init(_seed_ids(cfg))
-    n_dev = len(train_lib.seed_devices(cfg))
+    learner = fns.init(seed_ids(cfg))
+    n_dev = len(sharding.seed_devices(cfg))
     meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}
     rows: list[dict] = []
     if resume:
-        if ckpt.latest_step(mgr) is None:
-            raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
-        learner, meta = ckpt.restore(mgr, learner, seeds=cfg.seeds)
-        rows = [r for r in read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
-        _write_rows(out, rows)
-        log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
-            f"({int(np.asarray(learner.env_steps)[0])} env steps)")
-        if meta.get("devices", n_dev) != n_dev:  # older checkpoints do not say
-            log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
-                f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
-                f"run (pass --devices {meta['devices']} to keep the split)")
+        learner, meta, rows = _resume(cfg, out, mgr, learner, n_dev, log)
     if cfg.uses_env:
         b = learner.buffer
         log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
@@ -207,12 +143,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} on {n_dev} device{'s' if n_dev > 1 else ''})")
     os.makedirs(out, exist_ok=True)
     if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
-        if old_run:
-            shutil.rmtree(ckpt_dir)
-        for name in ("metrics.jsonl", "metrics.csv"):
-            if os.path.exists(os.path.join(out, name)):
-                os.remove(os.path.join(out, name))
-        mgr = ckpt.manager(ckpt_dir)
+        mgr = _clear_run_dir(out, ckpt_dir, old_run)
     with open(cfg_path, "w") as f:
         f.write(cfg.to_json())
 
@@ -259,38 +190,24 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
             bar.advance(learner, info)
             if ch == cfg.chunks_per_iter:
                 train_s = time.perf_counter() - iter_t
-                env_steps = int(np.asarray(learner.env_steps)[0])
-                updates = int(np.asarray(learner.updates)[0])
-                te = time.perf_counter()
-                metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
-                cov = metrics["coverage"]
-                eval_s = time.perf_counter() - te
                 it, ch = it + 1, 0
-                row = {"iteration": it, "env_steps": env_steps, "updates": updates,
-                       "coverage": float(cov.mean())}
-                row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(cov)})
-                for name, vals in metrics.items():  # block pusher's goal_coverage, Pick & Place's coverage_50
-                    if name != "coverage":
-                        row[name] = float(vals.mean())
-                        row.update({f"{name}_seed{cfg.seed + i}": float(c) for i, c in enumerate(vals)})
-                means = {k: float(np.mean([np.mean(x[k]) for x in infos])) for k in infos[0]}
-                row.update(means)
+                row = metrics_row(cfg, fns, learner, it, infos)
+                cov = [row[f"coverage_seed{cfg.seed + i}"] for i in range(cfg.seeds)]
+                env_steps, updates = row["env_steps"], row["updates"]
                 row.update(wall_time=round(elapsed(), 3),
                            env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
                            updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
-                           eval_s=round(eval_s, 3))
+                           eval_s=row.pop("eval_s"))
                 rows.append(row)
                 infos = []
                 iter_steps0 = None
-                _write_rows(out, rows)
+                write_rows(out, rows)
                 if writer is not None:
                     for k, v in row.items():
                         if k != "iteration":
                             writer.add_scalar(k, v, env_steps if cfg.uses_env else updates)
                     writer.flush()
                 if plot:
-                    from gcil_jax.plots import coverage_curve
-
                     coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
                 bar.iteration(it, row)
                 if not progress:  # one line per evaluation instead of the bar (logs, nohup)
@@ -366,43 +283,3 @@ class _progress:
             self.p.stop()
 
 
-def load_run_config(run_dir: str, rebuild: bool = False) -> Config:
-    """A run directory's saved Config (cheap: nothing is built or compiled); old config.json
-    files are upgraded (``config.upgrade``).  With ``rebuild`` (resume, evaluation) a run that
-    used a removed option is refused."""
-    cfg_path = os.path.join(run_dir, "config.json")
-    if not os.path.exists(cfg_path):
-        raise TrainingError(f"{run_dir!r} is not a run directory (no config.json)")
-    try:
-        with open(cfg_path) as f:
-            d = json.load(f)
-        if rebuild and isinstance(d, dict):
-            upgrade(d, strict=True)
-        return Config.from_dict(d)
-    except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as e:
-        raise TrainingError(f"{cfg_path!r} is not a gcil-jax config: {e}") from None
-
-
-def restore_run(run_dir: str, **overrides):
-    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
-    cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
-    env, demos, fns = build(cfg)
-    mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
-    try:
-        if ckpt.latest_step(mgr) is None:
-            raise TrainingError(f"{run_dir!r} holds no checkpoint")
-        learner, meta = ckpt.restore(mgr, fns.init(_seed_ids(cfg)), seeds=cfg.seeds)
-    finally:
-        mgr.close()
-    return cfg, env, fns, learner, meta
-
-
-def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
-    """Restore a run's latest checkpoint and evaluate coverage per seed."""
-    cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
-    metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
-    out = {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0])}
-    for name, vals in metrics.items():
-        out[name] = float(vals.mean())
-        out[f"{name}_per_seed"] = {str(cfg.seed + i): float(c) for i, c in enumerate(vals)}
-    return out

@@ -46,7 +46,7 @@ def _four_rooms_axes(ax):
 
 def _check_map_run(run_dir: str, seed_index: int, need_disc: bool = False):
     """Refuse a map plot of a run it cannot draw before anything is restored or compiled."""
-    from gcil_jax.driver import load_run_config
+    from gcil_jax.rundir import load_run_config
 
     cfg = load_run_config(run_dir)
     if cfg.env != "four_rooms":
@@ -60,7 +60,7 @@ def _check_map_run(run_dir: str, seed_index: int, need_disc: bool = False):
 
 def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None, **_) -> str:
     """Each evaluation cell coloured by whether the policy reaches it (paper Figure 2)."""
-    from gcil_jax.driver import restore_run
+    from gcil_jax.runs import restore_run
 
     _check_map_run(run_dir, seed_index)
     cfg, env, fns, learner, meta = restore_run(run_dir)
@@ -88,7 +88,7 @@ def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
     import jax.numpy as jnp
 
     from envs import four_rooms as fr
-    from gcil_jax.driver import restore_run
+    from gcil_jax.runs import restore_run
 
     _check_map_run(run_dir, seed_index, need_disc=True)
     cfg, env, fns, learner, meta = restore_run(run_dir)
@@ -128,7 +128,7 @@ def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -
 def plot_curve_from_run(run_dir: str, out: str, **_) -> str:
     import os
 
-    from gcil_jax.driver import read_rows
+    from gcil_jax.rundir import read_rows
 
     path = os.path.join(run_dir, "metrics.jsonl")
     if not os.path.exists(path):

@@ -10,7 +10,7 @@ import pytest
 from conftest import tiny
 from experiments import figures
 from gcil_jax import bench
-from gcil_jax import train as train_lib
+from gcil_jax import learner as train_lib
 from gcil_jax.driver import run
 
 

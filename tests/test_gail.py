@@ -212,7 +212,7 @@ def test_expert_replay_puts_expert_rows_into_the_q_batch(env, demos, monkeypatch
     """--expert-replay: the critic and the actor's Q term see batch + expert rows (Algorithm 1);
     the BC term still sees only the expert rows; HER has no demos, so nothing changes.
     Traced abstractly: nothing is compiled."""
-    import gcil_jax.train as tr
+    import gcil_jax.updates as tr
 
     seen = {}
     real_c, real_a = tr.critic_loss, tr.actor_loss

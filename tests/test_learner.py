@@ -9,7 +9,7 @@ import pytest
 from conftest import tiny
 from gcil_jax import buffer as rb
 from gcil_jax.demos import collect_episodes, noisy_expert
-from gcil_jax.losses import critic_loss, td_target
+from gcil_jax.losses import critic_loss
 from gcil_jax.train import make_train
 
 
@@ -91,7 +91,7 @@ def test_goal_normaliser_fed_desired_goals_matches_a_weighted_numpy_oracle():
     """--goal-norm desired: each episode's goal counted once per stored transition;
     achieved: every achieved goal of the episode plus its goal.  Observations either way."""
     from gcil_jax.networks import Normalizer
-    from gcil_jax.train import fold_episodes
+    from gcil_jax.rollout import fold_episodes
 
     rng = np.random.default_rng(0)
     n, T = 5, 7

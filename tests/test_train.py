@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import tiny
+from gcil_jax import sharding
 from gcil_jax import train as tr
 from gcil_jax.driver import TrainingError, run
 
@@ -42,7 +43,7 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_pat
 
     # 3 seeds on 2 devices: padded to 4 (2 per device), the 4th row repeating seed 2
     cfg = tiny(algo="bc_her", seeds=3, devices=2)
-    assert len(tr.seed_devices(cfg)) == 2 and tr.padded_seeds(cfg) == 4
+    assert len(sharding.seed_devices(cfg)) == 2 and sharding.padded_seeds(cfg) == 4
     multi = tr.make_train(cfg, env, demos)
     single = tr.make_train(tiny(algo="bc_her", seeds=1, seed=2), env, demos)
     Lm, Ls = multi.init(jnp.arange(3)), single.init(jnp.arange(2, 3))
@@ -78,7 +79,7 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_pat
 def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
     cfg = tiny(algo="goalgail", seeds=2)
     split, whole = tr.make_train(cfg, env, demos), tr.make_train(dataclasses.replace(cfg, devices=1), env, demos)
-    assert len(tr.seed_devices(cfg)) == 2 and len(jax.devices()) >= 2
+    assert len(sharding.seed_devices(cfg)) == 2 and len(jax.devices()) >= 2
     Ls, Lw = split.init(jnp.arange(2)), whole.init(jnp.arange(2))
     assert Ls.env_steps.sharding.device_set == set(jax.devices()[:2])
     for _ in range(2):
@@ -90,12 +91,12 @@ def test_seeds_split_over_two_devices_equal_the_unsplit_run(env, demos):
     assert not np.allclose(np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][0]),
                            np.asarray(Ls.actor["MLP_0"]["Dense_0"]["kernel"][1]))  # still two seeds
     with pytest.raises(ValueError, match="more than --seeds 1"):
-        tr.seed_devices(dataclasses.replace(cfg, seeds=1, devices=2))
+        sharding.seed_devices(dataclasses.replace(cfg, seeds=1, devices=2))
     with pytest.raises(ValueError, match="this machine has"):
-        tr.seed_devices(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1))
-    assert tr.padded_seeds(dataclasses.replace(cfg, seeds=3, devices=1)) == 3
-    assert [tr.padded_seeds(dataclasses.replace(cfg, seeds=n, devices=2)) for n in (2, 3, 5)] == [2, 4, 6]
-    assert len(tr.seed_devices(dataclasses.replace(cfg, seeds=1))) == 1  # automatic: never more than the seeds
+        sharding.seed_devices(dataclasses.replace(cfg, devices=len(jax.local_devices()) + 1))
+    assert sharding.padded_seeds(dataclasses.replace(cfg, seeds=3, devices=1)) == 3
+    assert [sharding.padded_seeds(dataclasses.replace(cfg, seeds=n, devices=2)) for n in (2, 3, 5)] == [2, 4, 6]
+    assert len(sharding.seed_devices(dataclasses.replace(cfg, seeds=1))) == 1  # automatic: never more than the seeds
 
 
 def _strip(rows):
@@ -145,7 +146,7 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(cont.learner)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # the split run's checkpoint continues on one device (as on another machine), up to float rounding
-    assert len(tr.seed_devices(cfg)) == 2
+    assert len(sharding.seed_devices(cfg)) == 2
     run(cfg, str(tmp_path / "moved"), max_iters=1, progress=False, plot=False, log=lambda s: None)
     moved_log = []
     moved = run(dataclasses.replace(cfg, devices=1), str(tmp_path / "moved"), resume=True, progress=False,
@@ -299,7 +300,7 @@ def fns_keys(fns, L):
 def test_seed_split_on_four_devices_uses_the_fewest_that_give_the_smallest_share():
     """On a 4-device process (a subprocess: this one has 2): (seeds, --devices) -> (devices used,
     padded seed axis), worked out by hand; no device is left holding only repeated seeds."""
-    code = ("import dataclasses, json; from gcil_jax import train as tr; from gcil_jax.config import Config; "
+    code = ("import dataclasses, json; from gcil_jax import sharding as tr; from gcil_jax.config import Config; "
             "print(json.dumps([[len(tr.seed_devices(Config(seeds=n, devices=d))), tr.padded_seeds(Config(seeds=n, devices=d))]"
             " for n, d in ((4, 3), (5, 4), (3, 0), (5, 0), (4, 0), (6, 4), (7, 0), (2, 1))]))")
     env = {**os.environ, "JAX_NUM_CPU_DEVICES": "4"}

@@ -1,0 +1,122 @@
+"""The learner state, its networks and optimisers, and the run's budget arithmetic."""
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from envs.base import GoalEnv
+from gcil_jax import buffer as rb
+from gcil_jax.config import Config
+from gcil_jax.losses import Nets
+from gcil_jax.networks import Actor, Critic, Discriminator, Normalizer, disc_features
+
+
+@struct.dataclass
+class Learner:
+    """Everything a run needs to continue; the leading axis of every leaf is the seed."""
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+    disc: Any
+    disc_opt: Any
+    norm: Normalizer
+    buffer: rb.EpisodeBuffer
+    expert: rb.EpisodeBuffer
+    key: jax.Array
+    env_steps: jax.Array
+    updates: jax.Array
+    rollouts: jax.Array
+
+
+# ---------------------------------------------------------------- budget
+def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
+    cap = cfg.buffer_episodes or max(1, 1_000_000 // env.horizon)
+    return max(cap, cfg.n_envs)
+
+
+def steps_per_iter(cfg: Config, env: GoalEnv) -> int:
+    """Env steps per iteration (gradient updates for methods without an environment)."""
+    cycles = cfg.cycles_per_chunk * cfg.chunks_per_iter
+    return cycles * (cfg.n_envs * env.horizon if cfg.uses_env else cfg.updates_per_cycle)
+
+
+def n_iters(cfg: Config, env: GoalEnv) -> int:
+    """Iterations of the whole run: ``total_steps`` rounded up to whole iterations."""
+    return max(1, -(-cfg.total_steps // steps_per_iter(cfg, env)))
+
+
+def total_updates(cfg: Config, env: GoalEnv) -> int:
+    """Policy updates over the whole run (whole iterations, as the driver runs them)."""
+    return n_iters(cfg, env) * cfg.cycles_per_chunk * cfg.chunks_per_iter * cfg.updates_per_cycle
+
+
+def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
+    """Constant ``lr``, or a linear decay to ``lr * lr_final`` over the run's updates."""
+    if cfg.lr_decay == "none":
+        return lr
+    return optax.linear_schedule(lr, lr * cfg.lr_final, total_updates(cfg, env))
+
+
+# ---------------------------------------------------------------- networks and optimisers
+class Model(NamedTuple):
+    actor: Actor
+    critic: Critic
+    disc: Discriminator
+    nets: Nets  # pure apply functions of actor and critic
+    disc_apply: Callable  # (params, features) -> logit
+    actor_tx: optax.GradientTransformation
+    critic_tx: optax.GradientTransformation
+    disc_tx: optax.GradientTransformation
+
+
+def make_model(cfg: Config, env: GoalEnv) -> Model:
+    actor = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
+    critic = Critic(hidden=cfg.hidden, weight_init=cfg.net_init)
+    disc = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
+    nets = Nets(actor=lambda p, o, g: actor.apply({"params": p}, o, g),
+                critic=lambda p, o, g, a: critic.apply({"params": p}, o, g, a), norm_clip=cfg.norm_clip)
+    return Model(actor, critic, disc, nets, lambda p, x: disc.apply({"params": p}, x),
+                 optax.adam(lr_schedule(cfg, env, cfg.actor_lr)), optax.adam(lr_schedule(cfg, env, cfg.critic_lr)),
+                 optax.adam(cfg.disc_lr))
+
+
+def act(nets: Nets, learner: Learner, obs, goal):
+    """The deterministic policy on raw observations and goals."""
+    o, g = learner.norm(obs, goal, nets.norm_clip)
+    return nets.actor(learner.actor, o, g)
+
+
+def make_init(cfg: Config, env: GoalEnv, m: Model, demos: rb.Episodes | None) -> Callable[[jax.Array], Learner]:
+    """``init(seed) -> Learner`` for one seed."""
+    od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
+    capacity = buffer_capacity(cfg, env) if cfg.uses_env else 1
+
+    def init(seed):
+        key = jax.random.PRNGKey(seed)
+        key, ka, kc = jax.random.split(key, 3)
+        o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
+        key, kd = jax.random.split(key)
+        actor = m.actor.init(ka, o, g)["params"]
+        critic = m.critic.init(kc, o, g, a)["params"]
+        disc = m.disc.init(kd, disc_features(cfg.disc_input, o, a, o, g))["params"]
+        copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # noqa: E731  (own buffers: donation-safe)
+        expert = rb.from_episodes(demos) if demos is not None else rb.init(1, T, od, gd, ad)
+        norm = Normalizer.create(od, gd)
+        if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations
+            valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]
+            norm = Normalizer(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))
+        return Learner(
+            actor=actor, critic=critic, target_actor=copy(actor), target_critic=copy(critic),
+            actor_opt=m.actor_tx.init(actor), critic_opt=m.critic_tx.init(critic),
+            disc=disc, disc_opt=m.disc_tx.init(disc), norm=norm, buffer=rb.init(capacity, T, od, gd, ad),
+            expert=expert, key=key, env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
+            rollouts=jnp.zeros((), jnp.int32))
+
+    return init

@@ -1,0 +1,51 @@
+"""The reward the critic learns from, and the clip on its targets, in one place."""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax.numpy as jnp
+
+from envs.base import GoalEnv
+from gcil_jax import buffer as rb
+from gcil_jax.config import Config
+from gcil_jax.losses import gail_reward
+from gcil_jax.networks import disc_features
+
+
+class Reward(NamedTuple):
+    fn: Callable  # (disc_params, batch) -> (reward, success), both [B]
+    lo: float  # critic targets are clipped to [lo, hi]
+    hi: float
+
+
+def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -> Reward:
+    """The whole reward formula for ``cfg``, at sampling time, for the batch's (relabeled) goals:
+
+        r = w_task * 1[success] + delta * log(sigmoid(D(x)) + 1e-8)   (with a discriminator)
+        r = 1[success]                                                   (without)
+
+    with ``w_task`` by ``reward_mix``: paper 1 - delta (Algorithm 1), original 0 (log D only),
+    capped 1.  ``success`` is the task's test (``train_success="threshold"``) or an exact match
+    ``g == next achieved goal`` (``"exact"``); episodes terminate there.  Critic targets are
+    clipped below at ``delta * log(1e-8) / (1 - gamma)`` and above at ``w_task`` (``capped``:
+    at 0, so a success's target is 0 whatever D says); without a discriminator to [0, 1].
+    D sees raw (unnormalised) inputs, as the authors' did."""
+    if cfg.uses_disc:
+        w_task = {"paper": 1.0 - cfg.delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix]
+        lo = cfg.delta * float(jnp.log(1e-8)) / (1.0 - gamma)
+        hi = 0.0 if cfg.reward_mix == "capped" else w_task
+    else:
+        w_task, lo, hi = 1.0, 0.0, 1.0
+
+    def fn(disc_params, batch: rb.Transition):
+        if cfg.train_success == "exact":
+            success = jnp.all(jnp.abs(batch.next_ag - batch.goal) < 1e-6, axis=-1).astype(jnp.float32)
+        else:
+            success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
+        reward = w_task * success
+        if cfg.uses_disc:
+            x = disc_features(cfg.disc_input, batch.obs, batch.action, batch.next_obs, batch.goal)
+            reward = reward + cfg.delta * gail_reward(disc_params, disc_apply, x)
+        return reward, success
+
+    return Reward(fn, lo, hi)

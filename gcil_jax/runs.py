@@ -1,0 +1,98 @@
+"""A run's program: the task, the demonstrations and the compiled functions, built from a
+config or restored from a run directory's latest checkpoint."""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gcil_jax import buffer as rb
+from gcil_jax import checkpoint as ckpt
+from gcil_jax import demos as dm
+from gcil_jax import learner as budget
+from gcil_jax import sharding
+from gcil_jax.config import Config, make_env
+from gcil_jax.rundir import TrainingError, load_run_config
+from gcil_jax.train import make_train
+
+
+def load_demos(cfg: Config, env):
+    if not cfg.uses_demos:
+        return None
+    if cfg.demos:
+        eps, _ = dm.load(cfg.demos, env, require_actions=cfg.needs_actions,
+                         what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
+                         + (" --expert-replay" if cfg.expert_replay_on else ""))
+        return dm.sampled_part(eps, False, cfg.sample_window)
+    demos = dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
+    return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
+
+
+def build(cfg: Config, env=None):
+    env = make_env(cfg) if env is None else env
+    demos = load_demos(cfg, env)
+    fns = make_train(cfg, env, demos)
+    return env, demos, fns
+
+
+def memory_limit() -> int | None:
+    """Bytes the learner may use: the accelerator's memory, or this machine's RAM on a CPU
+    (None where neither can be read)."""
+    dev = jax.local_devices()[0]
+    if dev.platform != "cpu":
+        stats = dev.memory_stats() or {}
+        return stats.get("bytes_limit")
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_buffer_fits(cfg: Config, env) -> None:
+    """Refuse a replay buffer larger than the memory it would live in, before allocating it."""
+    if not cfg.uses_env:
+        return
+    shapes = jax.eval_shape(lambda: rb.init(budget.buffer_capacity(cfg, env), env.horizon, env.obs_dim,
+                                            env.goal_dim, env.act_dim))
+    total = rb.nbytes(shapes) * sharding.padded_seeds(cfg)
+    cpu = jax.local_devices()[0].platform == "cpu"
+    # CPU devices share the RAM; an accelerator holds its share of the seeds in its own memory
+    need = total if cpu else total // len(sharding.seed_devices(cfg))
+    limit = memory_limit()
+    if limit is not None and need > limit:
+        raise TrainingError(f"the replay buffer ({budget.buffer_capacity(cfg, env):,} episodes x "
+                            f"{env.horizon + 1} steps per seed) needs {need / 2**30:.1f} GiB, more than the "
+                            f"{limit / 2**30:.1f} GiB of {'RAM' if cpu else 'memory per device'} here: "
+                            "lower --buffer-episodes (or --seeds)")
+
+
+def seed_ids(cfg: Config):
+    return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
+
+
+def restore_run(run_dir: str, **overrides):
+    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
+    cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
+    env, demos, fns = build(cfg)
+    mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
+    try:
+        if ckpt.latest_step(mgr) is None:
+            raise TrainingError(f"{run_dir!r} holds no checkpoint")
+        learner, meta = ckpt.restore(mgr, fns.init(seed_ids(cfg)), seeds=cfg.seeds)
+    finally:
+        mgr.close()
+    return cfg, env, fns, learner, meta
+
+
+def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
+    """Restore a run's latest checkpoint and evaluate coverage per seed."""
+    cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
+    metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
+    out = {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0])}
+    for name, vals in metrics.items():
+        out[name] = float(vals.mean())
+        out[f"{name}_per_seed"] = {str(cfg.seed + i): float(c) for i, c in enumerate(vals)}
+    return out
