@@ -144,7 +144,7 @@ def test_old_run_directories_load(tmp_path):
             assert "no longer has" in str(e), (d, e)
             refused += 1
     assert 1 <= refused <= 6
-    old = json.loads((ROOT / RESULT_ROWS[0][2] / "config.json").read_text())
+    old = json.loads((ROOT / "results/block_pusher_authors/logs/goalgail" / "config.json").read_text())
     assert old["schedule"] == "paper" and upgrade(old)["recipe"] == "paper" and upgrade(old)["recipe_version"] == 0
     with pytest.raises(RemovedOptionError, match="twin-q True"):
         upgrade(dict(old, twin_q=True), strict=True)
