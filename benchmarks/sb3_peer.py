@@ -57,7 +57,7 @@ def run_sb3(target: float, budget_s: float, eval_every: int, seed: int) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from envs.gym_adapter import make
+    from gcil_jax.envs.gym_adapter import make
     from gcil_jax.config import Config
 
     torch.set_num_threads(1)

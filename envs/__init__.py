@@ -1,8 +1,8 @@
 """Goal-conditioned environments for gcil-jax."""
-from envs.base import EnvState, GoalEnv, auto_reset_step
-from envs.block_pusher import BlockPusher
-from envs.fetch import FetchPickAndPlace, FetchStackTwo
-from envs.four_rooms import FourRooms
+from gcil_jax.envs.base import EnvState, GoalEnv, auto_reset_step
+from gcil_jax.envs.block_pusher import BlockPusher
+from gcil_jax.envs.fetch import FetchPickAndPlace, FetchStackTwo
+from gcil_jax.envs.four_rooms import FourRooms
 
 REGISTRY = {"four_rooms": FourRooms, "block_pusher": BlockPusher, "fetch_pick_and_place": FetchPickAndPlace,
             "fetch_stack_two": FetchStackTwo}

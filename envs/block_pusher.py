@@ -39,8 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.base import EnvState
-from envs.physics import Physics
+from gcil_jax.envs.base import EnvState
+from gcil_jax.envs.physics import Physics
 
 # Per dynamics: model file, env version (recorded in demo files, so demos of one dynamics do
 # not load into the other), and the expert's push step per unit of block error (the light

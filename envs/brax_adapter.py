@@ -1,7 +1,7 @@
 """Brax view of every gcil-jax task, so Brax's training agents (PPO, SAC, ...) run on them.
 
     from brax.training.agents.ppo import train as ppo
-    from envs.brax_adapter import make, wrap_for_training
+    from gcil_jax.envs.brax_adapter import make, wrap_for_training
     env = make("four_rooms")                       # a ``brax.envs.base.Env``
     make_policy, params, metrics = ppo.train(env, num_timesteps=..., num_envs=64,
                                              episode_length=env.task.horizon,
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
-from envs import make as make_task
+from gcil_jax.envs import make as make_task
 
 
 class BraxGoalEnv(Env):

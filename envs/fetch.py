@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.base import EnvState
-from envs.physics import Physics
+from gcil_jax.envs.base import EnvState
+from gcil_jax.envs.physics import Physics
 
 ASSETS = os.path.join(os.path.dirname(__file__), "assets")
 GRIP0 = np.array([1.3419, 0.7491, 0.5347], np.float32)  # gripper start (world)

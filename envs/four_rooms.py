@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.base import EnvState
+from gcil_jax.envs.base import EnvState
 
 GRID = 25
 OFFSET = 20  # cell index = coordinate + OFFSET

@@ -1,6 +1,6 @@
 """Gymnasium goal-env view of every gcil-jax task, for other libraries (e.g. SB3's HER).
 
-    from envs.gym_adapter import make
+    from gcil_jax.envs.gym_adapter import make
     env = make("four_rooms")          # or "block_pusher", ...
     obs, info = env.reset(seed=0)     # {"observation", "achieved_goal", "desired_goal"}
     obs, r, terminated, truncated, info = env.step(env.action_space.sample())
@@ -26,7 +26,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("envs.gym_adapter needs gymnasium: pip install 'gcil-jax[gym]'") from e
 
-from envs import make as make_task
+from gcil_jax.envs import make as make_task
 
 
 class GoalEnvAdapter(gym.Env):

@@ -1,1 +1,5 @@
-"""Reproductions of the paper's figures (one module per figure)."""
+"""Reproductions of the paper's figures (``figures``), method comparisons (``compare``) and
+diagnostic probes; installed as ``gcil_jax.experiments``."""
+
+FIGURES = ("fig3", "fig4", "fig5", "fig2", "fig6", "disc_inputs")
+ENVS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")

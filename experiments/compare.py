@@ -1,12 +1,12 @@
 """Compare methods (or any config variants) on one task: mean and one std over vmapped
 seeds, against env steps, with the authors' logged curves where they exist.
 
-    python -m experiments.compare --out results/fig3 --seeds 3 --total-steps 600000 \\
+    gcil-jax compare --out results/fig3 --seeds 3 --total-steps 600000 \\
         goalgail:algo=goalgail her:algo=her gail:algo=gail
 
     # Block Pusher on its tuned recipe (--env picks the task, --recipe one of its recipes;
     # each variant gets the recipe's settings for its method)
-    python -m experiments.compare --env block_pusher --recipe tuned --seeds 3 \\
+    gcil-jax compare --env block_pusher --recipe tuned --seeds 3 \\
         --total-steps 650000 --out results/block_pusher_3seeds \\
         goalgail:algo=goalgail gail:algo=gail her:algo=her
 
@@ -15,7 +15,6 @@ Each positional argument is ``LABEL:key=value,key=value`` (Config fields).  Writ
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import glob
@@ -223,24 +222,13 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     plt.close(fig)
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
-    p.add_argument("variants", nargs="*", help="LABEL:key=value,... (Config fields; tuples as 64/64)")
-    p.add_argument("--out", required=True)
-    p.add_argument("--from-run", action="append", default=[], metavar="LABEL=DIR",
-                   help="plot an existing run directory instead of training (repeatable; the task is read from "
-                        "its config.json; runs given the same LABEL are pooled as seeds of one curve)")
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--total-steps", type=int, default=600_000)
-    p.add_argument("--env", default="four_rooms", help="task every variant trains on (default four_rooms)")
-    p.add_argument("--recipe", default=None, help="the task's recipe (default: its experiments recipe, fast)")
-    p.add_argument("--title", default="")
-    p.add_argument("--no-reference", action="store_true")
-    a = p.parse_args(argv)
+def run_cli(a) -> int:
+    """``gcil-jax compare`` (its arguments ``a`` are parsed in ``gcil_jax.cli``); bad input raises
+    ``ValueError`` before anything trains."""
     if bool(a.variants) == bool(a.from_run):
-        p.error("give either variants to train or --from-run LABEL=DIR, not both")
+        raise ValueError("give either variants to train or --from-run LABEL=DIR, not both")
     if a.from_run:
-        from gcil_jax.driver import read_rows
+        from gcil_jax.rundir import read_rows
 
         results, envs = {}, set()
         for spec in a.from_run:
@@ -250,42 +238,34 @@ def main(argv=None):
             except (OSError, ValueError):
                 rows = []
             if not sep or not label or not rows:
-                p.error(f"--from-run {spec!r}: expected LABEL=DIR with DIR holding a run's metrics.jsonl")
+                raise ValueError(f"--from-run {spec!r}: expected LABEL=DIR with DIR holding a run's metrics.jsonl")
             try:
                 envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
             except (OSError, ValueError, KeyError):
-                p.error(f"--from-run {spec!r}: {d}/config.json is missing or unreadable")
+                raise ValueError(f"--from-run {spec!r}: {d}/config.json is missing or unreadable") from None
             if label in results:  # seeds trained as separate runs: pool them under one label
                 try:
                     results[label] = pool_runs(results[label], rows)
                 except ValueError as e:
-                    p.error(f"--from-run {spec!r}: {e}")
+                    raise ValueError(f"--from-run {spec!r}: {e}") from None
             else:
                 results[label] = rows
         if len(envs) != 1:
-            p.error(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
+            raise ValueError(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
         env = envs.pop()
         os.makedirs(a.out, exist_ok=True)
         write(results, a.out, a.title or env, env=env, reference=not a.no_reference)
         print(f"wrote {a.out}/curves.csv and curves.png")
-        return
+        return 0
     from gcil_jax import recipes
 
-    try:  # every variant valid before the first one trains
-        base = recipes.resolve(a.env, a.recipe, (dict(seeds=a.seeds, total_steps=a.total_steps),), purpose="experiments")
-        variants = variant_configs(a.variants, base)
-    except ValueError as e:
-        p.error(str(e))
-    from gcil_jax.driver import TrainingError
-
-    try:
-        os.makedirs(a.out, exist_ok=True)
-        results = run_variants(variants, a.out)
-    except (TrainingError, ValueError, OSError) as e:
-        p.exit(1, f"experiments.compare: error: {e}\n")
+    # every variant valid before the first one trains
+    base = recipes.resolve(a.env, a.recipe, (dict(seeds=a.seeds, total_steps=a.total_steps),), purpose="experiments")
+    variants = variant_configs(a.variants, base)
+    os.makedirs(a.out, exist_ok=True)
+    results = run_variants(variants, a.out)
     write(results, a.out, a.title or f"{a.env}, {base.recipe} recipe", env=a.env, reference=not a.no_reference)
     print(f"wrote {a.out}/curves.csv and curves.png")
+    return 0
 
 
-if __name__ == "__main__":
-    main()

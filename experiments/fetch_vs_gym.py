@@ -1,5 +1,5 @@
 """Our Fetch Pick & Place against gymnasium-robotics' ``FetchPickAndPlace-v4`` (an oracle for
-the simulated task): ``python -m experiments.fetch_vs_gym [--episodes N]``.
+the simulated task): ``python -m gcil_jax.experiments.fetch_vs_gym [--episodes N]``.
 
 Rolls the same policies out for 100 steps in both simulators and prints, per policy, the
 success rate (cube within 0.05 of its goal at any step), success within 50 steps, the share of
@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     import jax
     import jax.numpy as jnp
 
-    from envs import make
+    from gcil_jax.envs import make
 
     ours = make("fetch_pick_and_place")
     gym_env = _gym_env()

@@ -1,4 +1,4 @@
-"""What does a trained MuJoCo-task policy do?  ``python -m experiments.probe RUN_DIR``
+"""What does a trained MuJoCo-task policy do?  ``python -m gcil_jax.experiments.probe RUN_DIR``
 
 Rolls the run's deterministic policy (``--seed-index``, default 0) out on the task's evaluation
 goals and prints what it does with the object.  Block Pusher: how often and how far the block

@@ -199,7 +199,7 @@ def main(env: str, algos: list[str], seeds: list[int], recipe: str, out: str | N
 def env_steps_one(env_name: str, physics: str, n: int, repeats: int = 3) -> dict:
     """Env steps/s of ``n`` parallel episodes of ``env_name`` on ``physics``, stepped in one
     jitted ``scan`` over the horizon (uniform random actions; resets excluded)."""
-    from envs import make
+    from gcil_jax.envs import make
 
     env = make(env_name) if env_name == "four_rooms" else make(env_name, physics=physics)
     s0 = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), n))

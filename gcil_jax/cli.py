@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | demos | plot | bench | experiment``."""
+"""Command line: ``gcil-jax train | eval | demos | plot | bench | experiment | compare``."""
 from __future__ import annotations
 
 import argparse
@@ -9,6 +9,7 @@ import sys
 import time
 
 from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, Config, check_value, field_kind, flag_name
+from gcil_jax.experiments import ENVS, FIGURES
 from gcil_jax.methods import ALGOS
 
 
@@ -58,7 +59,7 @@ def _hidden(s: str) -> tuple[int, ...]:
 
 
 def _env_names():
-    from envs import REGISTRY
+    from gcil_jax.envs import REGISTRY
 
     return sorted(REGISTRY)
 
@@ -113,7 +114,7 @@ def parser() -> argparse.ArgumentParser:
     from gcil_jax import __version__
 
     p.add_argument("--version", action="version", version=f"gcil-jax {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment,compare}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), vmapped over "
@@ -183,9 +184,42 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--physics", default="mujoco,mjx", help="with --env-steps: backends (default mujoco,mjx)")
     b.add_argument("--n-envs", default="1,64,512", help="with --env-steps: parallel envs (default 1,64,512)")
 
-    x = sub.add_parser("experiment", help="reproduce one of the paper's figures (python -m experiments.figures)",
-                       add_help=False)
-    x.add_argument("args", nargs=argparse.REMAINDER, help="NAME [--env E] [--quick] ...; see gcil-jax experiment --help")
+    x = sub.add_parser("experiment", help="reproduce one of the paper's figures (or all; report: docs/figures.md)",
+                       description="Reproduce one of the paper's figures: its runs (resumable; identical runs of other "
+                                   "figures are reused), curves.csv/.png and summary.json/.md with a one-line claim.")
+    x.add_argument("name", choices=FIGURES + ("all", "report"),
+                   help="figure to run; all = every figure; report = gather every summary into docs/figures.md")
+    x.add_argument("--env", default="four_rooms", help=f"task, comma-separated, or all ({', '.join(ENVS)}); default four_rooms")
+    x.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
+    x.add_argument("--seeds", type=_field_type(FIELDS["seeds"]), default=None,
+                   help="vmapped seeds (default 5; --quick: 3 on Four Rooms, 2 on MuJoCo tasks)")
+    x.add_argument("--total-steps", type=_field_type(FIELDS["total_steps"]), default=None,
+                   help="env steps per run (default: per task)")
+    x.add_argument("--recipe", default=None,
+                   help="the task's recipe (default: its experiments recipe, fast: the committed figures; "
+                        "tuned: the training default; paper: the authors')")
+    x.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=0.0,
+                   help="Gaussian action noise during evaluation (default 0; the authors' protocol: 0.15)")
+    x.add_argument("--out", default=None, help="output folder (default results/figures/ENV/NAME[_RECIPE][_quick], "
+                                               "no _RECIPE for the task's experiments recipe)")
+    x.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")
+
+    c = sub.add_parser("compare", help="train config variants (or read run directories) and plot them together",
+                       description="Variants x vmapped seeds on one task -> curves.csv/.png, with the authors' logged "
+                                   "curves where they exist.")
+    c.add_argument("variants", nargs="*", help="LABEL:key=value,... (config fields; sizes as 64/64); each variant "
+                                                "gets the recipe's settings for its method")
+    c.add_argument("--out", required=True, help="output folder")
+    c.add_argument("--from-run", action="append", default=[], metavar="LABEL=DIR",
+                   help="plot an existing run directory instead of training (repeatable; runs given the same LABEL "
+                        "are pooled as seeds of one curve)")
+    c.add_argument("--seeds", type=_field_type(FIELDS["seeds"]), default=3, help="vmapped seeds (default 3)")
+    c.add_argument("--total-steps", type=_field_type(FIELDS["total_steps"]), default=600_000,
+                   help="env steps per variant (default 600000)")
+    c.add_argument("--env", default="four_rooms", help="task every variant trains on (default four_rooms)")
+    c.add_argument("--recipe", default=None, help="the task's recipe (default: its experiments recipe, fast)")
+    c.add_argument("--title", default="", help="figure title")
+    c.add_argument("--no-reference", action="store_true", help="leave out the authors' logged curves")
 
     pl = sub.add_parser("plot", help="figures from a run directory")
     pl.add_argument("what", choices=("coverage", "disc", "curve"),
@@ -269,7 +303,7 @@ def cmd_eval(a) -> int:
 
 
 def cmd_demos(a) -> int:
-    import envs
+    from gcil_jax import envs
     from gcil_jax import demos as dm
 
     if a.walls is not None and a.env != "four_rooms":
@@ -346,29 +380,34 @@ def cmd_plot(a) -> int:
 
 
 def cmd_experiment(a) -> int:
-    from experiments import figures
+    import shlex
 
-    return figures.main(a.args)
+    from gcil_jax.experiments import figures
+
+    return figures.run_cli(a, "gcil-jax " + " ".join(shlex.quote(x) for x in a.argv))
+
+
+def cmd_compare(a) -> int:
+    from gcil_jax.experiments import compare
+
+    return compare.run_cli(a)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["experiment"]:  # everything after it, --help included, goes to experiments.figures
-        from experiments import figures
-
-        return figures.main(argv[1:])
     a = parser().parse_args(argv)
+    a.argv = argv
     from gcil_jax.demos import DemoFileError
     from gcil_jax.driver import TrainingError
 
     try:
         return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
-                "experiment": cmd_experiment}[a.cmd](a)
+                "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)
     except (ValueError, DemoFileError, TrainingError, OSError) as e:  # OSError: unreadable / unwritable paths
         print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("gcil-jax: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        print(f"gcil-jax: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
 
 

@@ -225,7 +225,7 @@ class Config:
 
     def validate(self) -> "Config":
         """Types, choices and ranges from the field metadata, then the checks across fields."""
-        from envs import REGISTRY
+        from gcil_jax.envs import REGISTRY
 
         self._check_types()
         if self.env not in REGISTRY:
@@ -337,7 +337,7 @@ def upgrade(d: dict[str, Any], *, strict: bool = False) -> dict[str, Any]:
 
 def make_env(cfg: "Config"):
     """The task ``cfg`` names, with the options that apply to it."""
-    from envs import make
+    from gcil_jax.envs import make
 
     kw = {}
     for f in dataclasses.fields(cfg):

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.base import GoalEnv
+from gcil_jax.envs.base import GoalEnv
 from gcil_jax.buffer import Episodes
 
 

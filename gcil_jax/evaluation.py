@@ -6,7 +6,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from envs.base import GoalEnv
+from gcil_jax.envs.base import GoalEnv
 from gcil_jax.config import Config
 from gcil_jax.demos import collect_episodes
 from gcil_jax.learner import Learner, act

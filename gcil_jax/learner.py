@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from envs.base import GoalEnv
+from gcil_jax.envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.losses import Nets

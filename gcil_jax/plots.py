@@ -31,7 +31,7 @@ def coverage_curve(rows: list[dict], path: str, title: str = "") -> None:
 
 
 def _four_rooms_axes(ax):
-    from envs import four_rooms as fr
+    from gcil_jax.envs import four_rooms as fr
 
     wall = fr.WALLS.T.astype(float)  # rows = y
     ax.imshow(np.where(wall > 0, 0.15, np.nan), cmap="gray", vmin=0, vmax=1, origin="lower",
@@ -87,7 +87,7 @@ def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
     import jax
     import jax.numpy as jnp
 
-    from envs import four_rooms as fr
+    from gcil_jax.envs import four_rooms as fr
     from gcil_jax.runs import restore_run
 
     _check_map_run(run_dir, seed_index, need_disc=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.base import GoalEnv
+from gcil_jax.envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.demos import collect_episodes, sampled_part

@@ -20,7 +20,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from envs.base import GoalEnv
+from gcil_jax.envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.evaluation import make_evaluation

@@ -30,7 +30,7 @@ def tiny_cfg():
 
 @pytest.fixture(scope="session")
 def env():
-    import envs
+    from gcil_jax import envs
 
     return envs.make("four_rooms")
 

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from conftest import tiny
-from experiments import figures
+from gcil_jax.experiments import figures
 from gcil_jax import bench
 from gcil_jax import learner as train_lib
+from gcil_jax.cli import main as cli_main
 from gcil_jax.driver import run
 
 
@@ -104,15 +105,13 @@ def test_report_gathers_summaries(tmp_path):
 
 
 def test_figure_cli_rejects_bad_input(capsys):
-    with pytest.raises(SystemExit):
-        figures.main(["fig3", "--env", "mars"])
+    assert cli_main(["experiment", "fig3", "--env", "mars"]) == 1
     assert "unknown env" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        figures.main(["fig2", "--env", "block_pusher"])
+    assert cli_main(["experiment", "fig2", "--env", "block_pusher"]) == 1
     assert "Four Rooms" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        figures.main(["fig3", "--eval-noise", "-0.1"])
-    assert "--eval-noise must be in [0, 1]" in capsys.readouterr().err
+        cli_main(["experiment", "fig3", "--eval-noise", "-0.1"])
+    assert "eval-noise must be in [0, 1]" in capsys.readouterr().err
     # the flag reaches the runs' config (the authors evaluated with noise 0.15)
     assert figures.base_config("four_rooms", True, None, None, "paper", 0.15).eval_noise == 0.15
 
@@ -194,14 +193,14 @@ def test_a_figure_never_overwrites_a_run_with_another_config(tmp_path, capsys):
     d = tmp_path / "fig6" / "runs" / "goalgail"
     d.mkdir(parents=True)
     (d / "config.json").write_text(tiny(algo="goalgail").to_json())
-    assert figures.main(["fig6", "--out", str(tmp_path / "fig6"), "--seeds", "1", "--total-steps", "1"]) == 1
+    assert cli_main(["experiment", "fig6", "--out", str(tmp_path / "fig6"), "--seeds", "1", "--total-steps", "1"]) == 1
     err = capsys.readouterr().err
     assert "another configuration" in err and "Traceback" not in err
     assert json.loads((d / "config.json").read_text())["hidden"] == [32, 32]  # left as it was
 
 
 def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
-    from experiments import compare
+    from gcil_jax.experiments import compare
 
     refs = compare.reference_curves("fetch_pick_and_place")
     assert set(refs) == {"gail_her", "gail", "her"}
@@ -217,13 +216,12 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     rows[2]["coverage_30"] = 0.05  # a metric logged from some row on (a resumed older run)
     (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     out = tmp_path / "out"
-    compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}"])
+    assert cli_main(["compare"] + ["--out", str(out), "--from-run", f"goalgail={run_dir}"]) == 0
     lines = (out / "curves.csv").read_text().splitlines()
     assert len(lines) == 4 and lines[2].startswith("goalgail,2,50000,") and (out / "curves.png").exists()
     assert lines[0].endswith(",goal_coverage_mean,coverage_50_mean,coverage_30_mean")
     assert lines[2].endswith(",0.1500,,") and lines[3].endswith(",0.1000,,0.0500")
-    with pytest.raises(SystemExit):
-        compare.main(["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"])
+    assert cli_main(["compare"] + ["--out", str(out), "--from-run", f"x={tmp_path / 'missing'}"]) == 1
     assert "expected LABEL=DIR" in capsys.readouterr().err
     # a second seed run separately, under the same label: pooled into one two-seed curve
     run2 = tmp_path / "run2"
@@ -231,25 +229,24 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     (run2 / "config.json").write_text(json.dumps({"env": "fetch_pick_and_place"}))
     rows2 = [dict(r, coverage=0.5, coverage_seed0=0.5, goal_coverage=0.4) for r in rows[:2]]
     (run2 / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows2))
-    compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"])
+    assert cli_main(["compare"] + ["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"]) == 0
     lines = (out / "curves.csv").read_text().splitlines()
     assert len(lines) == 3  # kept to the shorter run
     assert lines[2].startswith("goalgail,2,50000,20000,20.0,0.4000,0.1000,0.3000 0.5000,0.2750,")  # goal_coverage (0.15 + 0.4) / 2
     rows2[1]["env_steps"] = 60_000
     (run2 / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows2))
-    with pytest.raises(SystemExit):
-        compare.main(["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"])
+    assert cli_main(["compare"] + ["--out", str(out), "--from-run", f"goalgail={run_dir}", "--from-run", f"goalgail={run2}"]) == 1
     assert "60000 env steps where the first run of this label evaluated at 50000" in capsys.readouterr().err
 
 
 def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path, capsys, monkeypatch):
-    from experiments import compare
+    from gcil_jax.experiments import compare
 
     seen = {}
     monkeypatch.setattr(compare, "run_variants", lambda variants, out: seen.update(variants=variants) or {})
     monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
-    compare.main(["--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--recipe", "paper",
-                  "--seeds", "2", "g:algo=goalgail"])
+    assert cli_main(["compare", "--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--recipe", "paper",
+                     "--seeds", "2", "g:algo=goalgail"]) == 0
     (label, base), = seen["variants"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
     assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
     assert (label, base.algo) == ("g", "goalgail")
@@ -261,8 +258,7 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
                       (["g:expert_replay=ture"], "not a valid"), (["g:delta=-1"], "delta must be in [0, 1]"),
                       (["g:demo_eps=2"], "demo-eps must be in [0, 1]"), (["g:disc_lr=0"], "disc-lr must be > 0")):
         seen.clear()
-        with pytest.raises(SystemExit):
-            compare.main(["--out", str(tmp_path / "b")] + argv)
+        assert cli_main(["compare"] + ["--out", str(tmp_path / "b")] + argv) == 1
         assert not seen  # nothing trained
         captured = capsys.readouterr()
         assert msg in captured.err + captured.out

@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs
-from envs.block_pusher import DYNAMICS, REACH, START, feasible
+from gcil_jax import envs
+from gcil_jax.envs.block_pusher import DYNAMICS, REACH, START, feasible
 from gcil_jax import demos as dm
 from gcil_jax.config import PUSHER_DYNAMICS, Config
 from gcil_jax.demos import collect_episodes, noisy_expert

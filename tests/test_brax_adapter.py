@@ -5,7 +5,7 @@ import numpy as np
 from brax.envs.wrappers import training
 from brax.envs.wrappers.training import VmapWrapper
 
-from envs.brax_adapter import make, wrap_for_training
+from gcil_jax.envs.brax_adapter import make, wrap_for_training
 
 
 def _rollout(wrapped, n, steps, act_dim, seed=0):

@@ -118,7 +118,7 @@ def test_cli_demos_writes_a_valid_file(tmp_path, env, capsys):
     eps, _ = dm.load(str(out), env)
     assert eps.obs.shape[0] == 5
     # the wall model is the trainer's default (slide) unless asked; files of one do not load into the other
-    from envs.four_rooms import FourRooms
+    from gcil_jax.envs.four_rooms import FourRooms
 
     assert env.walls == "slide" == FourRooms().walls
     refuse = tmp_path / "refuse.npz"

@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from envs import auto_reset_step
-from envs import four_rooms as fr
+from gcil_jax.envs import auto_reset_step
+from gcil_jax.envs import four_rooms as fr
 
 
 def test_grid_has_488_free_cells_and_four_doors():

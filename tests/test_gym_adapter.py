@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env  # gymnasium is in the test extra
 
-import envs
-from envs.gym_adapter import make
+from gcil_jax import envs
+from gcil_jax.envs.gym_adapter import make
 
 
 @pytest.mark.parametrize("name", sorted(envs.REGISTRY))
@@ -39,7 +39,7 @@ def test_steps_like_the_task_and_rewards_vectorise(name):
 def test_terminates_at_the_goal_and_truncates_at_the_horizon():
     """Four Rooms, against its geometry: the expert's episode ends (reward 1) on the first step
     within SUCCESS_DIST of the goal, and standing still ends by truncation exactly at T."""
-    from envs.four_rooms import SUCCESS_DIST
+    from gcil_jax.envs.four_rooms import SUCCESS_DIST
 
     env = make("four_rooms")
     with pytest.raises(RuntimeError, match="reset"):

@@ -60,7 +60,7 @@ def refuse_walls():
     """Four Rooms with ``refuse`` walls and its own demos: a policy that leaves the demos'
     paths gets stuck against a wall there, so what relabeling adds shows most clearly (on
     the default ``slide`` walls this test measured 0.68 without and 0.75 with)."""
-    from envs.four_rooms import FourRooms
+    from gcil_jax.envs.four_rooms import FourRooms
     from gcil_jax import demos as dm
 
     env = FourRooms(walls="refuse")

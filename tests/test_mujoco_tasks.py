@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs
+from gcil_jax import envs
 from gcil_jax.cli import main
 from gcil_jax.demos import collect_episodes, noisy_expert
 
@@ -102,7 +102,7 @@ def test_cube_at_the_goal_counts_as_success(name):
 def test_fetch_goal_distribution():
     env = envs.make("fetch_pick_and_place", physics="mujoco")
     g = np.asarray(jax.vmap(env.sample_goal)(jax.random.split(jax.random.PRNGKey(0), 4000)))
-    from envs.fetch import GRIP0, HEIGHT
+    from gcil_jax.envs.fetch import GRIP0, HEIGHT
 
     assert np.abs(g[:, :2] - GRIP0[:2]).max() <= 0.15 + 1e-6
     on_table = np.isclose(g[:, 2], HEIGHT)
@@ -132,7 +132,7 @@ def test_every_method_runs_from_the_cli(tmp_path, capsys, name, algo):
     assert 0.0 <= row["coverage_50"] <= row["coverage"] <= 1.0 and row["coverage_50_seed0"] == row["coverage_50"]
     assert json.loads((tmp_path / "run" / "config.json").read_text())["sample_window"] == 50
     # the diagnosis tool reads the same run directory
-    from experiments.probe import probe
+    from gcil_jax.experiments.probe import probe
     out = probe(str(tmp_path / "run"))
     assert out["episodes"] == 100 and 0.0 <= out["cube_moved_share"] <= 1.0
     assert 0.0 <= out["q_prefers_policy_share"] <= 1.0 and out["policy_expert_action_l2"] >= 0.0

@@ -13,6 +13,7 @@ from gcil_jax.cli import _train_config, main, parser
 from gcil_jax.config import FIELDS, Config, RemovedOptionError, upgrade
 from gcil_jax.driver import load_run_config
 from gcil_jax.methods import ALGOS, METHODS
+from gcil_jax.plots import plot_curve_from_run
 
 ROOT = Path(__file__).parents[1]
 
@@ -135,9 +136,11 @@ def test_old_run_directories_load(tmp_path):
     dirs = [os.path.dirname(p) for p in glob.glob(str(ROOT / "results" / "**" / "config.json"), recursive=True)]
     assert len(dirs) >= 30
     refused = 0
-    for d in dirs:
+    for i, d in enumerate(dirs):
         cfg = load_run_config(d)  # reading and plotting an old run's logs always works
         assert cfg.validate() is cfg
+        if os.path.exists(os.path.join(d, "metrics.jsonl")):
+            assert os.path.getsize(plot_curve_from_run(d, str(tmp_path / f"{i}.png"))) > 0
         try:
             load_run_config(d, rebuild=True)
         except Exception as e:  # a removed option: cannot be rebuilt, and says so

@@ -225,7 +225,7 @@ def test_sample_window_caps_what_the_agent_buffer_samples(env, demos):
     L, _ = fns.chunk(fns.init(jnp.arange(1)))
     n = int(L.buffer.size[0])
     assert n > 0 and np.all(np.asarray(L.buffer.length[0])[:n] == 7)  # all T steps kept, then capped at 7
-    from envs.four_rooms import FourRooms
+    from gcil_jax.envs.four_rooms import FourRooms
 
     near = FourRooms(walls=env.walls, success_dist=16.0)  # wide goals: some episodes end within the window
     fns = tr.make_train(tiny(algo="her", sample_window=7), near, demos)
@@ -243,7 +243,7 @@ def test_sample_window_caps_what_the_agent_buffer_samples(env, demos):
 def test_coverage_within_the_authors_steps_against_a_numpy_first_success(env, demos):
     import dataclasses
 
-    from envs.four_rooms import FourRooms
+    from gcil_jax.envs.four_rooms import FourRooms
     from gcil_jax.demos import collect_episodes
 
     cfg = tiny(algo="her")

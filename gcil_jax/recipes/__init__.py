@@ -104,7 +104,7 @@ def resolve(env: str | None = None, recipe: str | None = None, layers: tuple[dic
     for layer in layers:
         merged.update(layer)
     env = merged.get("env") or env or Config().env
-    from envs import REGISTRY
+    from gcil_jax.envs import REGISTRY
 
     if env not in REGISTRY:
         raise ValueError(f"unknown env {env!r}; choose from {', '.join(sorted(REGISTRY))}")
