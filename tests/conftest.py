@@ -8,7 +8,7 @@ import jax
 import pytest
 
 # Many tests compile the same tiny programs: share compiled executables through JAX's
-# persistent cache (one fresh directory per session; subprocesses inherit it).
+# persistent cache (one fresh directory per test run; subprocesses inherit it).
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="gcil-jax-xla-cache-"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
