@@ -90,6 +90,36 @@ def _clear_run_dir(out: str, ckpt_dir: str, old_run: bool):
     return ckpt.manager(ckpt_dir)
 
 
+class _StopOnSignal:
+    """SIGINT / SIGTERM ask the loop to stop after the current chunk (a second one stops at once)."""
+
+    def __init__(self):
+        self.requested = None
+        self.old = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handler(self, signum, frame):
+        if self.requested is not None:
+            raise KeyboardInterrupt
+        self.requested = signum
+
+    def restore(self):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+
+
+def _log_iteration(cfg: Config, out: str, rows: list[dict], writer, plot: bool) -> None:
+    """The newest metrics row to metrics.jsonl/.csv, TensorBoard and the coverage curve."""
+    row = rows[-1]
+    write_rows(out, rows)
+    if writer is not None:
+        for k, v in row.items():
+            if k != "iteration":
+                writer.add_scalar(k, v, row["env_steps"] if cfg.uses_env else row["updates"])
+        writer.flush()
+    if plot:
+        coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
+
+
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
         tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = functools.partial(print, flush=True),
         plot: bool = True, stop_when: Callable[[dict], bool] | None = None, overwrite: bool = False) -> RunResult:
@@ -153,14 +183,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
 
         writer = SummaryWriter(os.path.join(out, "tb"))
 
-    stop = {"signal": None}
-
-    def _handler(signum, frame):
-        if stop["signal"] is not None:  # second signal: give up at once
-            raise KeyboardInterrupt
-        stop["signal"] = signum
-
-    old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = _StopOnSignal()
     bar = _progress(progress, n_iters * cfg.chunks_per_iter, meta["iteration"] * cfg.chunks_per_iter + meta["chunk"])
     if rows:  # resumed: show the last evaluation until the next one
         bar.iteration(rows[-1]["iteration"], rows[-1])
@@ -201,14 +224,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 rows.append(row)
                 infos = []
                 iter_steps0 = None
-                write_rows(out, rows)
-                if writer is not None:
-                    for k, v in row.items():
-                        if k != "iteration":
-                            writer.add_scalar(k, v, env_steps if cfg.uses_env else updates)
-                    writer.flush()
-                if plot:
-                    coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
+                _log_iteration(cfg, out, rows, writer, plot)
                 bar.iteration(it, row)
                 if not progress:  # one line per evaluation instead of the bar (logs, nohup)
                     per_seed = f" (seeds {' / '.join(f'{c:.3f}' for c in cov)})" if cfg.seeds > 1 else ""
@@ -220,7 +236,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 if stop_when is not None and it < n_iters and stop_when(row):
                     status = "stopped"
                     break
-            if stop["signal"] is not None and it < n_iters:
+            if stop.requested and it < n_iters:
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
                     partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
                     ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
@@ -232,8 +248,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
             status = "stopped"
     finally:
         bar.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        stop.restore()
         if writer is not None:
             writer.close()
         mgr.wait_until_finished()
