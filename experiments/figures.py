@@ -142,9 +142,9 @@ def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | Non
 
 def variant_config(base: Config, kw: dict) -> Config:
     """Variant ``kw`` of a figure: ``base``'s recipe for the variant's method, the figure's budget, ``kw``."""
-    if base.recipe not in recipes.names(base.env):  # a hand-built base (tests): plain overrides
-        return dataclasses.replace(base, **kw).validate()
     budget = dict(seeds=base.seeds, total_steps=base.total_steps, eval_noise=base.eval_noise)
+    if base.recipe not in recipes.names(base.env) or base != recipes.resolve(base.env, base.recipe, (budget,)):
+        return dataclasses.replace(base, **kw).validate()  # a hand-built base: plain overrides
     return recipes.resolve(base.env, base.recipe, (budget, kw))
 
 

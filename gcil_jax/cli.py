@@ -48,16 +48,6 @@ def _nonneg(s: str) -> float:
     return v
 
 
-def _hidden(s: str) -> tuple[int, ...]:
-    try:
-        v = tuple(int(x) for x in s.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated sizes like 256,256, got {s!r}") from None
-    if not v or min(v) < 1:
-        raise argparse.ArgumentTypeError(f"layer sizes must be >= 1, got {s!r}")
-    return v
-
-
 def _env_names():
     from gcil_jax.envs import REGISTRY
 
@@ -141,7 +131,8 @@ def parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
     e.add_argument("run_dir", metavar="RUN_DIR")
-    e.add_argument("--eval-noise", type=_nonneg, default=None, help="override the run's evaluation noise")
+    e.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
+                   help="override the run's evaluation noise")
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
@@ -242,7 +233,10 @@ def _point(s: str) -> tuple[float, float]:
 
 def _flag_layer(a: argparse.Namespace) -> dict:
     """The config fields given as flags."""
-    return {name: getattr(a, name) for name in FIELDS if hasattr(a, name)}
+    layer = {name: getattr(a, name) for name in FIELDS if hasattr(a, name) and name != "recipe"}
+    if "hidden" in layer and "disc_hidden" not in layer:  # --hidden sizes the discriminator alike
+        layer["disc_hidden"] = layer["hidden"]
+    return layer
 
 
 def _train_config(a: argparse.Namespace) -> Config:
@@ -260,11 +254,6 @@ def cmd_train(a) -> int:
     from gcil_jax.driver import load_run_config, run
 
     if a.resume:
-        if a.print_config:
-            from gcil_jax.recipes import to_toml
-
-            print(to_toml(load_run_config(a.resume)), end="")
-            return 0
         if not os.path.exists(os.path.join(a.resume, "config.json")):
             raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
         cfg = load_run_config(a.resume, rebuild=True)
@@ -276,6 +265,11 @@ def cmd_train(a) -> int:
             cfg = dataclasses.replace(cfg, total_steps=total)
         if hasattr(a, "devices"):  # a resource setting: the run may continue on another machine
             cfg = dataclasses.replace(cfg, devices=a.devices)
+        if a.print_config:
+            from gcil_jax.recipes import to_toml
+
+            print(to_toml(cfg), end="")
+            return 0
         out = a.resume
     else:
         cfg = _train_config(a)

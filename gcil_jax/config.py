@@ -14,11 +14,12 @@ import math
 from typing import Any
 
 from gcil_jax.methods import ALGOS, METHODS, Method
+from gcil_jax.methods import get as get_method
 
 SECTIONS = {
     "task": "the environment",
     "method": "the learning method and its reward",
-    "schedule": "how much data and how many updates, per cycle and in all",
+    "budget": "how much data and how many updates, per cycle and in all",
     "learner": "actor, critic and their optimiser",
     "replay": "replay buffer and hindsight relabeling",
     "demos": "demonstrations",
@@ -71,14 +72,14 @@ class Config:
     bc_beta: float = opt(0.1, "method", "initial BC loss weight for bc_her", lo=0.0)
     bc_anneal: float = opt(0.9, "method", "bc_her: BC weight factor per bc-anneal-every rollouts", lo=0.0, hi=1.0)
     bc_anneal_every: int = opt(250, "method", "bc_her: rollouts between BC weight annealing steps", lo=1)
-    # ---------------------------------------------------------------- schedule
-    total_steps: int = opt(2_400_000, "schedule", "training budget in env steps (gradient updates for bc), rounded "
+    # ---------------------------------------------------------------- budget
+    total_steps: int = opt(2_400_000, "budget", "training budget in env steps (gradient updates for bc), rounded "
                            "up to whole iterations", lo=1)
-    n_envs: int = opt(8, "schedule", "parallel envs (episodes) per cycle", lo=1)
-    updates_per_cycle: int = opt(100, "schedule", "policy updates per cycle", lo=1)
-    disc_updates_per_cycle: int = opt(50, "schedule", "discriminator updates per cycle", lo=0)
-    cycles_per_chunk: int = opt(5, "schedule", "cycles per compiled chunk", lo=1)
-    chunks_per_iter: int = opt(5, "schedule", "chunks per iteration; evaluation, logging and checkpoints happen once "
+    n_envs: int = opt(8, "budget", "parallel envs (episodes) per cycle", lo=1)
+    updates_per_cycle: int = opt(100, "budget", "policy updates per cycle", lo=1)
+    disc_updates_per_cycle: int = opt(50, "budget", "discriminator updates per cycle", lo=0)
+    cycles_per_chunk: int = opt(5, "budget", "cycles per compiled chunk", lo=1)
+    chunks_per_iter: int = opt(5, "budget", "chunks per iteration; evaluation, logging and checkpoints happen once "
                                "per iteration", lo=1)
     # ---------------------------------------------------------------- learner
     hidden: tuple[int, ...] = opt((128, 128), "learner", "hidden layer sizes of actor and critic (also the "
@@ -148,7 +149,7 @@ class Config:
     # ---------------------------------------------------------------- derived switches
     @property
     def method(self) -> Method:
-        return METHODS[self.algo]
+        return get_method(self.algo)  # ValueError naming the choices for an unknown name
 
     @property
     def uses_env(self) -> bool:
@@ -271,6 +272,8 @@ def check_value(f: dataclasses.Field, v) -> None:
         return
     if m["choices"] is not None and v not in m["choices"]:
         raise ValueError(f"unknown {flag_name(f.name)} {v!r}; choose from {', '.join(m['choices'])}")
+    if isinstance(v, tuple) and not v:
+        raise ValueError(f"{flag_name(f.name)} must list at least one size, got an empty list")
     values = v if isinstance(v, tuple) else (v,) if isinstance(v, (int, float)) and not isinstance(v, bool) else ()
     for x in values:
         bad = ((m["lo"] is not None and (x <= m["lo"] if m["lo_open"] else x < m["lo"]))

@@ -239,7 +239,7 @@ def test_reference_curves_and_plotting_existing_runs(tmp_path, capsys):
     assert "60000 env steps where the first run of this label evaluated at 50000" in capsys.readouterr().err
 
 
-def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path, capsys, monkeypatch):
+def test_compare_variants_use_the_tasks_recipe_and_fail_before_training(tmp_path, capsys, monkeypatch):
     from gcil_jax.experiments import compare
 
     seen = {}
@@ -247,7 +247,7 @@ def test_compare_variants_use_the_tasks_preset_and_fail_before_training(tmp_path
     monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
     assert cli_main(["compare", "--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--recipe", "paper",
                      "--seeds", "2", "g:algo=goalgail"]) == 0
-    (label, base), = seen["variants"]  # the Fetch paper preset (40 + 20 updates per rollout), not Four Rooms'
+    (label, base), = seen["variants"]  # the Fetch paper recipe (40 + 20 updates per rollout), not Four Rooms'
     assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
     assert (label, base.algo) == ("g", "goalgail")
     assert seen["env"] == "fetch_pick_and_place" and seen["title"].startswith("fetch_pick_and_place")

@@ -67,14 +67,25 @@ def test_layers_flags_over_config_file_over_recipe(tmp_path):
     f = tmp_path / "part.toml"
     f.write_text('[learner]\nactor_lr = 0.0005\nhidden = [48, 48]\n[method]\ndelta = 0.2\n')
     cfg = _train_config(parser().parse_args(["train", "--env", "block_pusher", "--config", str(f), "--delta", "0.4"]))
-    assert cfg.actor_lr == 5e-4 and cfg.delta == 0.4 and cfg.hidden == (48, 48) == cfg.disc_hidden
-    assert cfg.total_steps == 650_000 and cfg.recipe == "tuned"  # the rest from the recipe
+    assert cfg.actor_lr == 5e-4 and cfg.delta == 0.4 and cfg.hidden == (48, 48)
+    assert cfg.disc_hidden == (256, 256) and cfg.total_steps == 650_000 and cfg.recipe == "tuned"  # from the recipe
+    # a file may name its recipe; --recipe wins over it; --hidden sizes D alike unless --disc-hidden is given
+    named = tmp_path / "named.toml"
+    named.write_text('recipe = "paper"\n')
+    assert _train_config(parser().parse_args(["train", "--config", str(named)])).recipe == "paper"
+    assert _train_config(parser().parse_args(["train", "--config", str(named), "--recipe", "fast"])).recipe == "fast"
+    flags = _train_config(parser().parse_args(["train", "--hidden", "40,40"]))
+    assert flags.hidden == flags.disc_hidden == (40, 40)
     with pytest.raises(ValueError, match="unknown recipe 'nope' for four_rooms"):
         _train_config(parser().parse_args(["train", "--recipe", "nope"]))
     bad = tmp_path / "bad.toml"
-    bad.write_text("[learner]\nwidth = 3\n")
-    with pytest.raises(ValueError, match="unknown config keys: width"):
-        _train_config(parser().parse_args(["train", "--config", str(bad)]))
+    for text, msg in (("[learner]\nwidth = 3\n", "unknown config keys: width"), ('env = ["x"]\n', "unknown env"),
+                      ("hidden = []\n", "at least one size"), ('algo = "xyz"\n', "unknown algo 'xyz'")):
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=msg):
+            _train_config(parser().parse_args(["train", "--config", str(bad)]))
+    with pytest.raises(ValueError, match="unknown algo 'xyz'"):  # a hand-edited config.json
+        Config.from_dict({"algo": "xyz"}).validate()
 
 
 def test_print_config_round_trip(tmp_path, capsys):

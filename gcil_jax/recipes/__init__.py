@@ -99,26 +99,23 @@ def resolve(env: str | None = None, recipe: str | None = None, layers: tuple[dic
             purpose: str = "train") -> Config:
     """The config of task ``env`` (or the one the layers name) with ``recipe`` (or the task's
     default for ``purpose``), then each dict of ``layers`` (a config file, flags) on top.  A
-    layer that sets ``hidden`` but not ``disc_hidden`` sizes the discriminator alike."""
+    given ``recipe`` wins over one a layer names."""
     merged: dict[str, Any] = {}
     for layer in layers:
         merged.update(layer)
     env = merged.get("env") or env or Config().env
     from gcil_jax.envs import REGISTRY
 
-    if env not in REGISTRY:
+    if not isinstance(env, str) or env not in REGISTRY:
         raise ValueError(f"unknown env {env!r}; choose from {', '.join(sorted(REGISTRY))}")
     algo = merged.get("algo")
     recipe = recipe or merged.get("recipe") or default_name(env, purpose)
     from_recipe = fields_of(env, recipe, None)
     algo = algo or from_recipe.get("algo") or Config().algo
-    if algo not in ALGOS:
+    if not isinstance(algo, str) or algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose from {', '.join(ALGOS)}")
     d = {"env": env, **fields_of(env, recipe, algo), "recipe": recipe, "recipe_version": recipe_file(env)["version"]}
     for layer in layers:
-        layer = dict(layer)
-        if "hidden" in layer and "disc_hidden" not in layer:
-            layer["disc_hidden"] = layer["hidden"]
         d.update({k: v for k, v in layer.items() if k not in ("recipe", "recipe_version")})
     d.update(env=env, algo=algo)
     cfg = dataclasses.replace(Config(), **{k: coerce(k, v) for k, v in d.items()})
