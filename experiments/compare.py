@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from gcil_jax.config import Config
+from gcil_jax.config import Config, parse_value
 from gcil_jax.methods import METHODS
 
 REF_DIR = os.path.join(os.path.dirname(__file__), "reference")
@@ -56,21 +56,6 @@ def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.
     return out
 
 
-def _parse_value(field: dataclasses.Field, v: str):
-    t = str(field.type)
-    if "tuple" in t:
-        return tuple(int(x) for x in v.split("/"))
-    if "bool" in t:
-        if v.lower() not in ("1", "true", "yes", "0", "false", "no"):
-            raise ValueError(v)
-        return v.lower() in ("1", "true", "yes")
-    if "int" in t and "float" not in t:
-        return int(v)
-    if "float" in t:
-        return float(v)
-    return None if v == "None" else v
-
-
 def parse_variant(spec: str) -> tuple[str, dict]:
     label, _, rest = spec.partition(":")
     fields = {f.name: f for f in dataclasses.fields(Config)}
@@ -82,9 +67,11 @@ def parse_variant(spec: str) -> tuple[str, dict]:
         if k in ("env", "recipe", "recipe_version", "seeds", "total_steps"):
             raise ValueError(f"{k!r} in {spec!r}: give it once for all variants (--{k.replace('_', '-')})")
         try:
-            kw[k] = _parse_value(fields[k], v)
-        except ValueError:
-            raise ValueError(f"{k}={v!r} in {spec!r} is not a valid {fields[k].type}") from None
+            kw[k] = parse_value(fields[k], v, sizes_sep="/")
+        except ValueError as e:
+            if str(e).startswith("expected"):  # not a value of the field's kind
+                raise ValueError(f"{k}={v!r} in {spec!r} is not a valid {fields[k].type}: {e}") from None
+            raise ValueError(f"variant {label!r}: {e}") from None  # outside the field's choices or range
     return label, kw
 
 

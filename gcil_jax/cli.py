@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, Config, check_value, field_kind, flag_name
+from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, Config, field_kind, flag_name, parse_value
 from gcil_jax.experiments import ENVS, FIGURES
 from gcil_jax.methods import ALGOS
 
@@ -28,26 +28,6 @@ def _int_at_least(lo: int):
 _positive_int = _int_at_least(1)
 
 
-def _prob(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {v}")
-    return v
-
-
-def _nonneg(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
-
-
 def _env_names():
     from gcil_jax.envs import REGISTRY
 
@@ -55,22 +35,12 @@ def _env_names():
 
 
 def _field_type(f):
-    """The argparse type of config field ``f``: parses the token, then checks choices and range."""
-    kind, none = field_kind(f), f.metadata["none"]
-
+    """The argparse type of config field ``f`` (``config.parse_value``: token, choices, range)."""
     def parse(s: str):
-        if none is not None and s == none:
-            return None
         try:
-            v = {"int": int, "float": float, "str": str, "sizes": lambda x: tuple(int(h) for h in x.split(","))}[kind](s)
-        except ValueError:
-            want = {"int": "an integer", "float": "a number", "sizes": "comma-separated sizes like 256,256"}[kind]
-            raise argparse.ArgumentTypeError(f"expected {want}{' or ' + none if none else ''}, got {s!r}") from None
-        try:
-            check_value(f, v)
+            return parse_value(f, s)
         except ValueError as e:
             raise argparse.ArgumentTypeError(str(e)) from None
-        return v
     return parse
 
 
@@ -140,12 +110,12 @@ def parser() -> argparse.ArgumentParser:
                    help=f"four_rooms: the wall model (as for train; default {Config().walls})")
     m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
                    help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
-    m.add_argument("--n", type=_positive_int, default=20, help="number of demonstrations (default 20)")
+    m.add_argument("--n", type=_field_type(FIELDS["n_demos"]), default=20, help="number of demonstrations (default 20)")
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
     m.add_argument("--state-only", action="store_true", help="omit the actions")
-    m.add_argument("--eps", type=_prob, default=None, help="sub-optimal expert: probability of a uniform random action")
-    m.add_argument("--sigma", type=_nonneg, default=None, help="sub-optimal expert: std of Gaussian noise added to the expert action")
+    m.add_argument("--eps", type=_field_type(FIELDS["demo_eps"]), default=None, help="sub-optimal expert: probability of a uniform random action")
+    m.add_argument("--sigma", type=_field_type(FIELDS["demo_sigma"]), default=None, help="sub-optimal expert: std of Gaussian noise added to the expert action")
     m.add_argument("--suboptimal", action="store_true",
                    help="use the paper's (eps, sigma) for the task: four_rooms (0.4, 1.5), block_pusher (0.5, 0.3), "
                         "fetch_pick_and_place (0.4, 0.2), fetch_stack_two (0.1, 0)")
@@ -161,7 +131,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--recipe", default="fast",
                    help="the task's recipe (default fast: 2x64, the figures' preset; tuned: the training default; "
                         "paper: the authors' sizes and schedule)")
-    b.add_argument("--cycles", type=_positive_int, default=2, help="cycles per timed chunk (default 2)")
+    b.add_argument("--cycles", type=_field_type(FIELDS["cycles_per_chunk"]), default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
                    help="parallel-env counts for the scaling curve of the first method; '' to skip (default 1,4,16,64,256,1024,4096)")
@@ -265,20 +235,15 @@ def cmd_train(a) -> int:
             cfg = dataclasses.replace(cfg, total_steps=total)
         if hasattr(a, "devices"):  # a resource setting: the run may continue on another machine
             cfg = dataclasses.replace(cfg, devices=a.devices)
-        if a.print_config:
-            from gcil_jax.recipes import to_toml
-
-            print(to_toml(cfg), end="")
-            return 0
         out = a.resume
     else:
         cfg = _train_config(a)
-        if a.print_config:
-            from gcil_jax.recipes import to_toml
-
-            print(to_toml(cfg), end="")
-            return 0
         out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
+    if a.print_config:
+        from gcil_jax.recipes import to_toml
+
+        print(to_toml(cfg), end="")
+        return 0
     print(f"run directory: {out}")
     res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress,
               overwrite=a.overwrite)

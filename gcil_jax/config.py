@@ -282,6 +282,27 @@ def check_value(f: dataclasses.Field, v) -> None:
             raise ValueError(f"{flag_name(f.name)} must be {range_text(m)}, got {v!r}")
 
 
+def parse_value(f: dataclasses.Field, s: str, sizes_sep: str = ","):
+    """Field ``f``'s value from a command-line token (its none token, on/off words, sizes as
+    ``256,256``), checked against its choices and range; ``ValueError`` otherwise."""
+    kind, none = field_kind(f), f.metadata["none"]
+    if none is not None and s == none:
+        return None
+    words = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
+    try:
+        if kind == "bool":
+            v = words[s.lower()]
+        else:
+            v = {"int": int, "float": float, "str": str,
+                 "sizes": lambda x: tuple(int(h) for h in x.split(sizes_sep))}[kind](s)
+    except (ValueError, KeyError):
+        want = {"bool": "true or false", "int": "an integer", "float": "a number",
+                "sizes": f"sizes like 256{sizes_sep}256"}[kind]
+        raise ValueError(f"expected {want}{' or ' + none if none else ''}, got {s!r}") from None
+    check_value(f, v)
+    return v
+
+
 def coerce(name: str, v):
     """A JSON/TOML value into the field's Python form (lists -> tuples, the none token -> None)."""
     f = FIELDS.get(name)

@@ -119,7 +119,7 @@ def resolve(env: str | None = None, recipe: str | None = None, layers: tuple[dic
         d.update({k: v for k, v in layer.items() if k not in ("recipe", "recipe_version")})
     d.update(env=env, algo=algo)
     cfg = dataclasses.replace(Config(), **{k: coerce(k, v) for k, v in d.items()})
-    return cfg._check_types().validate()
+    return cfg.validate()
 
 
 def to_toml(cfg: Config) -> str:
