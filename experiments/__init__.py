@@ -2,4 +2,4 @@
 diagnostic probes; installed as ``gcil_jax.experiments``."""
 
 FIGURES = ("fig3", "fig4", "fig5", "fig2", "fig6", "disc_inputs")
-ENVS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")
+from gcil_jax.config import TASKS as ENVS  # noqa: E402

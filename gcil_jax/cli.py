@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, Config, field_kind, flag_name, parse_value
+from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, TASKS, Config, field_kind, flag_name, parse_value
 from gcil_jax.experiments import ENVS, FIGURES
 from gcil_jax.methods import ALGOS
 
@@ -29,9 +29,14 @@ _positive_int = _int_at_least(1)
 
 
 def _env_names():
-    from gcil_jax.envs import REGISTRY
+    return sorted(TASKS)  # not envs.REGISTRY: importing the tasks imports jax and mujoco (seconds for --help)
 
-    return sorted(REGISTRY)
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a short error: the one line that matters and where the usage is."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _field_type(f):
@@ -70,7 +75,7 @@ def add_config_flags(p: argparse.ArgumentParser) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
+    p = _Parser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
     from gcil_jax import __version__
 
     p.add_argument("--version", action="version", version=f"gcil-jax {__version__}")
@@ -190,7 +195,23 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--goal", type=_point, default=None, help="goal x,y for the discriminator map (default: a far corner)")
     pl.add_argument("--seed-index", type=int, default=0, help="which seed of the run to draw (default 0)")
     pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/coverage_map.png, disc_map.png or coverage.png)")
+    p.subcommands = sub.choices
     return p
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    """Parsed arguments; an unknown flag is reported by its subcommand, with the nearest flag."""
+    import difflib
+
+    p = parser()
+    a, extra = p.parse_known_args(argv)
+    if extra:
+        sp = p.subcommands[a.cmd]
+        flags = [o for act in sp._actions for o in act.option_strings]
+        unknown = next((x.split("=")[0] for x in extra if x.startswith("-")), None)
+        near = difflib.get_close_matches(unknown, flags, n=1) if unknown else []
+        sp.error(f"unrecognized arguments: {' '.join(extra)}" + (f" (did you mean {near[0]}?)" if near else ""))
+    return a
 
 
 def _point(s: str) -> tuple[float, float]:
@@ -201,51 +222,101 @@ def _point(s: str) -> tuple[float, float]:
     return (x, y)
 
 
-def _flag_layer(a: argparse.Namespace) -> dict:
-    """The config fields given as flags."""
+def _flag_layer(a: argparse.Namespace, derived: bool = True) -> dict:
+    """The config fields given as flags (with ``derived``, also those a flag implies)."""
     layer = {name: getattr(a, name) for name in FIELDS if hasattr(a, name) and name != "recipe"}
-    if "hidden" in layer and "disc_hidden" not in layer:  # --hidden sizes the discriminator alike
+    if derived and "hidden" in layer and "disc_hidden" not in layer:  # --hidden sizes the discriminator alike
         layer["disc_hidden"] = layer["hidden"]
     return layer
 
 
 def _train_config(a: argparse.Namespace) -> Config:
     from gcil_jax import recipes
+    from gcil_jax.config import foreign_options
 
-    layers = (recipes.load_config_file(a.config),) if a.config else ()
-    cfg = recipes.resolve(recipe=a.recipe, layers=layers + (_flag_layer(a),))
+    file_layer = recipes.load_config_file(a.config) if a.config else {}
+    flags = _flag_layer(a)
+    cfg = recipes.resolve(recipe=a.recipe, layers=((file_layer,) if a.config else ()) + (flags,))
+    foreign = foreign_options(cfg.env, flags) + foreign_options(cfg.env, file_layer, changed_only=True)
+    if foreign:
+        raise ValueError("; ".join(foreign))
     if cfg.demos and not cfg.uses_demos:
         raise ValueError(f"--algo {cfg.algo} learns without demonstrations: drop --demos (or pick "
                          "goalgail, gail, bc or bc_her)")
     return cfg
 
 
-def cmd_train(a) -> int:
-    from gcil_jax.driver import load_run_config, run
+RESUME_MAY_CHANGE = ("total_steps", "devices")  # besides --tensorboard and --no-progress
 
-    if a.resume:
-        if not os.path.exists(os.path.join(a.resume, "config.json")):
-            raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
-        cfg = load_run_config(a.resume, rebuild=True)
-        total = getattr(a, "total_steps", None)
-        if total is not None and total != cfg.total_steps:
-            if cfg.lr_decay != "none":
-                print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
-                      f"the schedule for {total:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
-            cfg = dataclasses.replace(cfg, total_steps=total)
-        if hasattr(a, "devices"):  # a resource setting: the run may continue on another machine
-            cfg = dataclasses.replace(cfg, devices=a.devices)
-        out = a.resume
+
+def _shown(v) -> str:
+    return ",".join(map(str, v)) if isinstance(v, tuple) else "builtin" if v is None else str(v)
+
+
+def _resume_config(a: argparse.Namespace) -> Config:
+    """The stored config of ``--resume DIR`` with the flags a resume may change; any other flag
+    that contradicts it is refused, naming it."""
+    from gcil_jax.rundir import load_run_config
+
+    for flag, given in (("--recipe", a.recipe), ("--config", a.config), ("--overwrite", a.overwrite),
+                        ("--out", a.out is not None and os.path.abspath(a.out or ".") != os.path.abspath(a.resume))):
+        if given:
+            raise ValueError(f"--resume continues the run in {a.resume!r} with its own config.json: drop {flag}")
+    if not os.path.isdir(a.resume):
+        raise ValueError(f"cannot resume: {a.resume!r} is not a folder")
+    if not os.path.exists(os.path.join(a.resume, "config.json")):
+        raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
+    cfg = load_run_config(a.resume, rebuild=True)
+    flags = _flag_layer(a, derived=False)
+    differ = [f"--{flag_name(k)} {_shown(v)} (the run has {_shown(getattr(cfg, k))})" for k, v in flags.items()
+              if k not in RESUME_MAY_CHANGE and v != getattr(cfg, k)]
+    if differ:
+        raise ValueError(f"--resume keeps the run's config; these flags contradict it: {'; '.join(differ)}. "
+                         f"Only {', '.join('--' + flag_name(k) for k in RESUME_MAY_CHANGE)}, --tensorboard and "
+                         "--no-progress may change on resume; start a new run (--out) for the rest")
+    total = flags.get("total_steps")
+    if total is not None and total != cfg.total_steps:
+        if cfg.lr_decay != "none":
+            print(f"note: --lr-decay {cfg.lr_decay} spans --total-steps; the learning rates from here on follow "
+                  f"the schedule for {total:,} env steps, not {cfg.total_steps:,}", file=sys.stderr)
+        cfg = dataclasses.replace(cfg, total_steps=total)
+    if "devices" in flags:  # a resource setting: the run may continue on another machine
+        cfg = dataclasses.replace(cfg, devices=flags["devices"])
+    return cfg
+
+
+def _check_out(out: str) -> None:
+    """A usable run directory path, checked before anything is built or compiled."""
+    if not out.strip():
+        raise ValueError("--out must name a folder, got ''")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out!r} is a file, not a folder: give a folder for the run's files")
+    parent = os.path.dirname(os.path.abspath(out))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise ValueError(f"--out {out!r} lies under {parent!r}, which is a file")
+    if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
+        raise ValueError(f"--out {out!r}: {parent if not os.path.exists(out) else out!r} is not writable")
+
+
+def cmd_train(a) -> int:
+    if a.resume is not None:
+        _check_out(a.resume)
+        cfg, out = _resume_config(a), a.resume
     else:
         cfg = _train_config(a)
-        out = a.out or os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
+        out = a.out if a.out is not None else os.path.join("runs", f"{cfg.env}_{cfg.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
     if a.print_config:
         from gcil_jax.recipes import to_toml
 
         print(to_toml(cfg), end="")
         return 0
+    _check_out(out)
+    from gcil_jax.driver import run
+
     print(f"run directory: {out}")
-    res = run(cfg, out, resume=bool(a.resume), tensorboard=a.tensorboard, progress=not a.no_progress,
+    res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard, progress=not a.no_progress,
               overwrite=a.overwrite)
     if res.rows and not a.no_progress:  # with --no-progress the driver printed a line per evaluation
         last = res.rows[-1]
@@ -352,23 +423,68 @@ def cmd_compare(a) -> int:
     return compare.run_cli(a)
 
 
+DEBUG_ENV = "GCIL_JAX_TRACEBACK"  # set to 1 to see the traceback behind an error line
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())  # a multi-line library message on one line
+    return text or type(e).__name__
+
+
+class _MainThreadStderr:
+    """``sys.stderr`` for the main thread only.  After a failed checkpoint read or write,
+    tensorstore's pending callbacks reach orbax's closed event loop and each prints a traceback
+    from its own thread; the error line (main thread) says what happened."""
+
+    def __init__(self, stream):
+        self.stream = stream
+
+    def write(self, text):
+        import threading
+
+        return self.stream.write(text) if threading.current_thread() is threading.main_thread() else len(text)
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    a = parser().parse_args(argv)
+    a = _parse(argv)
     a.argv = argv
-    from gcil_jax.demos import DemoFileError
-    from gcil_jax.driver import TrainingError
+    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    if not debug:  # orbax and absl log failures with tracebacks of their own; the error line says it all
+        import logging
+
+        logging.getLogger("absl").setLevel(logging.CRITICAL)
+    from gcil_jax.rundir import TrainingError
 
     try:
         return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)
-    except (ValueError, DemoFileError, TrainingError, OSError) as e:  # OSError: unreadable / unwritable paths
-        print(f"gcil-jax {a.cmd}: error: {e}", file=sys.stderr)
+    except (ValueError, TrainingError, OSError) as e:  # DemoFileError is a ValueError; OSError: paths, full disk
+        if debug:
+            raise
+        print(f"gcil-jax {a.cmd}: error: {_one_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as e:
         print(f"gcil-jax: {e or 'interrupted'}; rerun the same command to resume", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug: still one line, with the way to the traceback
+        if debug:
+            raise
+        print(f"gcil-jax {a.cmd}: unexpected error: {type(e).__name__}: {_one_line(e)} (rerun with "
+              f"{DEBUG_ENV}=1 for the traceback, and please report it)", file=sys.stderr)
+        return 1
+
+
+def entry() -> None:
+    """The ``gcil-jax`` command: :func:`main`, with other threads' stderr silenced for the
+    process's life (see :class:`_MainThreadStderr`) unless GCIL_JAX_TRACEBACK is set."""
+    if os.environ.get(DEBUG_ENV, "") in ("", "0"):
+        sys.stderr = _MainThreadStderr(sys.stderr)
+    sys.exit(main())
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -27,6 +27,7 @@ SECTIONS = {
     "evaluation": "evaluation",
     "run": "seeds, devices and the recipe",
 }
+TASKS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")  # envs.REGISTRY (a test checks)
 PHYSICS = ("auto", "mjx", "mujoco")
 PUSHER_DYNAMICS = ("authors", "light")  # envs.block_pusher.DYNAMICS (checked by a test)
 DISC_INPUTS = ("sg", "ssg", "sag")
@@ -35,9 +36,10 @@ AUTO = "auto"  # how an optional field's None is written in TOML and on the comm
 
 
 def opt(default, section: str, help: str, *, choices=None, lo=None, hi=None, lo_open=False, hi_open=False,
-        none: str | None = None, only: str | None = None):
+        none: str | None = None, only: str | tuple[str, ...] | None = None):
     """A config field: ``lo``/``hi`` bound numbers (open with ``*_open``); ``none`` names the
-    token that stands for a None value; ``only`` names the task the field applies to."""
+    token that stands for a None value; ``only`` names the task(s) the field applies to."""
+    only = (only,) if isinstance(only, str) else only
     return dataclasses.field(default=default, metadata=dict(section=section, help=help, choices=choices, lo=lo, hi=hi,
                                                             lo_open=lo_open, hi_open=hi_open, none=none, only=only))
 
@@ -45,7 +47,7 @@ def opt(default, section: str, help: str, *, choices=None, lo=None, hi=None, lo_
 @dataclasses.dataclass(frozen=True)
 class Config:
     # ---------------------------------------------------------------- task
-    env: str = opt("four_rooms", "task", "task")
+    env: str = opt("four_rooms", "task", "task", choices=TASKS)
     walls: str = opt("slide", "task", "four_rooms: slide = a move into a wall keeps its free axis (like the original's "
                      "position servo); refuse = the move is not taken (REFERENCE.md)", choices=("slide", "refuse"),
                      only="four_rooms")
@@ -53,7 +55,7 @@ class Config:
                                "creeps ~0.057 per full push); light = agent mass 1, block damping 20 (~0.10 per push)",
                                choices=PUSHER_DYNAMICS, only="block_pusher")
     physics: str = opt("auto", "task", "MuJoCo tasks: mjx = MJX on the JAX device; mujoco = C MuJoCo called from the "
-                       "jitted loop; auto = mujoco on a CPU, mjx on an accelerator", choices=PHYSICS)
+                       "jitted loop; auto = mujoco on a CPU, mjx on an accelerator", choices=PHYSICS, only=TASKS[1:])
     # ---------------------------------------------------------------- method
     algo: str = opt("goalgail", "method", "; ".join(f"{m.name}: {m.summary}" for m in METHODS.values()), choices=ALGOS)
     reward_mix: str = opt("paper", "method", "paper: r = (1-delta)*1[success] + delta*log D (Algorithm 1); original: "
@@ -226,11 +228,7 @@ class Config:
 
     def validate(self) -> "Config":
         """Types, choices and ranges from the field metadata, then the checks across fields."""
-        from gcil_jax.envs import REGISTRY
-
         self._check_types()
-        if self.env not in REGISTRY:
-            raise ValueError(f"unknown env {self.env!r}; choose from {', '.join(sorted(REGISTRY))}")
         for f in dataclasses.fields(self):
             check_value(f, getattr(self, f.name))
         return self
@@ -365,8 +363,20 @@ def make_env(cfg: "Config"):
 
     kw = {}
     for f in dataclasses.fields(cfg):
-        if f.metadata["only"] == cfg.env:
+        if f.metadata["only"] and cfg.env in f.metadata["only"]:
             kw[{"pusher_dynamics": "dynamics"}.get(f.name, f.name)] = getattr(cfg, f.name)
-    if cfg.env != "four_rooms":
+    if "physics" in kw:
         kw["physics"] = None if cfg.physics == "auto" else cfg.physics
     return make(cfg.env, **kw)
+
+
+def foreign_options(env: str, layer: dict[str, Any], changed_only: bool = False) -> list[str]:
+    """The fields of ``layer`` that are options of other tasks than ``env`` (with
+    ``changed_only``, only those set away from their base default: a full config file lists
+    every field)."""
+    out = []
+    for k, v in layer.items():
+        only = FIELDS[k].metadata["only"] if k in FIELDS else None
+        if only and env not in only and not (changed_only and coerce(k, v) == FIELDS[k].default):
+            out.append(f"--{flag_name(k)} is an option of {', '.join(only)}, not of {env}")
+    return out

@@ -40,7 +40,7 @@ def markdown() -> str:
             allowed = (" / ".join(m["choices"]) if m["choices"] else range_text(m) or field_kind(f))
             if m["none"]:
                 allowed += f" or {m['none']}"
-            only = f" ({m['only']} only)" if m["only"] else ""
+            only = f" ({', '.join(m['only'])} only)" if m["only"] else ""
             out.append(f"| `--{flag_name(name)}` | {default} | {allowed} | {m['help']}{only} |")
         out.append("")
     out += ["# Recipes", "", "Each task's file `gcil_jax/recipes/TASK.toml`: the fields each recipe sets over the "

@@ -15,7 +15,7 @@ import tomllib
 from importlib import resources
 from typing import Any
 
-from gcil_jax.config import FIELDS, SECTIONS, Config, coerce, field_kind
+from gcil_jax.config import FIELDS, SECTIONS, TASKS, Config, coerce, field_kind
 from gcil_jax.methods import ALGOS
 
 META_KEYS = ("description", "base")
@@ -104,10 +104,8 @@ def resolve(env: str | None = None, recipe: str | None = None, layers: tuple[dic
     for layer in layers:
         merged.update(layer)
     env = merged.get("env") or env or Config().env
-    from gcil_jax.envs import REGISTRY
-
-    if not isinstance(env, str) or env not in REGISTRY:
-        raise ValueError(f"unknown env {env!r}; choose from {', '.join(sorted(REGISTRY))}")
+    if not isinstance(env, str) or env not in TASKS:
+        raise ValueError(f"unknown env {env!r}; choose from {', '.join(sorted(TASKS))}")
     algo = merged.get("algo")
     recipe = recipe or merged.get("recipe") or default_name(env, purpose)
     from_recipe = fields_of(env, recipe, None)
