@@ -1,13 +1,84 @@
-"""Orbax checkpoints of the full learner state plus the driver's progress (JSON)."""
+"""Orbax checkpoints of the full learner state plus the driver's progress (JSON).
+
+Every saved step gets a manifest (``MANIFEST``: each file's size and BLAKE2 hash), checked
+before the step is read: a truncated or bit-flipped step is reported as damaged instead of
+being loaded, and :func:`restore_intact` falls back to the newest step that is intact.
+Steps saved before manifests existed are read unchecked.
+"""
 from __future__ import annotations
 
+import hashlib
+import json
 import os
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
+
+
+MANIFEST = "gcil_manifest.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint step cannot be written or read (damaged, foreign, disk full); one line."""
+
+
+class NonFiniteState(CheckpointError):
+    """The state to save holds NaN or inf (outside the replay buffer): it is not saved."""
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return f"{type(e).__name__}: {text.splitlines()[0]}" if text else type(e).__name__
+
+
+def _file_hash(path: str) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _step_files(step_dir: str) -> list[str]:
+    out = []
+    for root, _, files in os.walk(step_dir):
+        out += [os.path.relpath(os.path.join(root, n), step_dir) for n in files if n != MANIFEST]
+    return sorted(out)
+
+
+def write_manifest(step_dir: str) -> None:
+    files = {rel: [os.path.getsize(os.path.join(step_dir, rel)), _file_hash(os.path.join(step_dir, rel))]
+             for rel in _step_files(step_dir)}
+    tmp = os.path.join(step_dir, MANIFEST + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump({"version": 1, "files": files}, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, os.path.join(step_dir, MANIFEST))
+
+
+def verify(step_dir: str) -> str | None:
+    """What is wrong with the files of a saved step (None: intact, or saved without a manifest)."""
+    path = os.path.join(step_dir, MANIFEST)
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            files = json.load(f)["files"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return f"its manifest cannot be read ({_first_line(e)})"
+    for rel, (size, digest) in files.items():
+        full = os.path.join(step_dir, rel)
+        if not os.path.isfile(full):
+            return f"{rel} is missing"
+        if os.path.getsize(full) != size:
+            return f"{rel} has {os.path.getsize(full)} bytes, {size} were saved (truncated?)"
+        if _file_hash(full) != digest:
+            return f"{rel} does not match the hash recorded at save (damaged)"
+    return None
 
 
 def manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
@@ -24,9 +95,19 @@ def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds:
     if seeds is not None:
         host = jax.tree.map(lambda x: x[:seeds], host)
     state = serialization.to_state_dict(host)
-    mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
-             force=True)
-    mgr.wait_until_finished()
+    bad = [jax.tree_util.keystr(p) for p, x in jax.tree_util.tree_flatten_with_path(
+        {k: v for k, v in state.items() if k != "buffer"})[0]
+        if np.issubdtype(np.asarray(x).dtype, np.floating) and not np.isfinite(x).all()]
+    if bad:
+        raise NonFiniteState(f"non-finite values in {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}")
+    try:
+        mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
+                 force=True)
+        mgr.wait_until_finished()
+        write_manifest(os.path.join(str(mgr.directory), str(step)))
+    except Exception as e:  # tensorstore / orbax: disk full, permissions, a vanished folder
+        raise CheckpointError(f"cannot write checkpoint step {step} into {str(mgr.directory)!r}: "
+                              f"{_first_line(e)}") from None
 
 
 def latest_step(mgr: ocp.CheckpointManager) -> int | None:
@@ -40,7 +121,10 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     axis is filled by repeating the last one, as :func:`gcil_jax.train.padded_seeds` does."""
     step = mgr.latest_step() if step is None else step
     if step is None:
-        raise FileNotFoundError("no checkpoint found")
+        raise CheckpointError(f"no checkpoint in {str(mgr.directory)!r}")
+    bad = verify(os.path.join(str(mgr.directory), str(step)))
+    if bad is not None:
+        raise CheckpointError(f"checkpoint step {step} is damaged: {bad}")
     target = serialization.to_state_dict(template)
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
     if seeds is not None:
@@ -48,17 +132,14 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     try:
         out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                         meta=ocp.args.JsonRestore()))
-    except (KeyError, ValueError, TypeError, OSError) as e:  # a damaged or foreign step folder
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ValueError(f"checkpoint step {step} in {str(mgr.directory)!r} cannot be read: {type(e).__name__}: "
-                         f"{first} (a damaged step: remove its folder to resume from the one before; every step "
-                         "failing alike: saved by an incompatible gcil-jax version)") from None
+    except Exception as e:  # a damaged step saved without a manifest, or a foreign one
+        raise CheckpointError(f"checkpoint step {step} cannot be read: {_first_line(e)}") from None
     state = out["state"]
     # orbax reads host-saved arrays back at whatever shape they were written: check them here
     want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])
     for path, x in jax.tree_util.tree_flatten_with_path(state)[0]:
         if path in want and np.shape(x) != tuple(want[path].shape):
-            raise ValueError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, this "
+            raise CheckpointError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, this "
                              f"run's learner needs {tuple(want[path].shape)} (another seed count or buffer size?)")
     if seeds is not None:
         state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
@@ -66,3 +147,24 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     # on the template's devices (a run's seeds may be split over several)
     restored = jax.tree.map(lambda t, x: jax.device_put(x, t.sharding), template, restored)
     return restored, dict(out["meta"])
+
+
+def restore_intact(mgr: ocp.CheckpointManager, template: Any, seeds: int | None = None,
+                   log: Callable[[str], None] | None = None) -> tuple[Any, dict, int, list[int]]:
+    """The newest step that reads back intact: (learner, meta, step, damaged steps newer than
+    it).  Each damaged step is reported through ``log``; none intact raises
+    :class:`CheckpointError` naming every step's fault."""
+    steps = sorted(mgr.all_steps(), reverse=True)
+    if not steps:
+        raise CheckpointError(f"no checkpoint in {str(mgr.directory)!r}")
+    faults = []
+    for step in steps:
+        try:
+            learner, meta = restore(mgr, template, step, seeds=seeds)
+        except CheckpointError as e:
+            faults.append(str(e))
+            if log is not None:
+                log(f"warning: {e}; trying the step before" if step != steps[-1] else f"warning: {e}")
+            continue
+        return learner, meta, step, steps[: len(faults)]
+    raise CheckpointError(f"no intact checkpoint in {str(mgr.directory)!r}: " + "; ".join(faults))

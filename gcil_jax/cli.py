@@ -101,7 +101,7 @@ def parser() -> argparse.ArgumentParser:
                    help="continue the run in DIR from its last checkpoint (its config.json is used; only "
                         "--total-steps and --devices may change)")
     r.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
-    r.add_argument("--no-progress", action="store_true", help="no progress bar: one flushed line per evaluation instead (for logs and nohup)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
     add_config_flags(t)
 
     e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
@@ -315,13 +315,10 @@ def cmd_train(a) -> int:
     _check_out(out)
     from gcil_jax.driver import run
 
-    print(f"run directory: {out}")
-    res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard, progress=not a.no_progress,
-              overwrite=a.overwrite)
-    if res.rows and not a.no_progress:  # with --no-progress the driver printed a line per evaluation
-        last = res.rows[-1]
-        print(f"iteration {last['iteration']}: {last['env_steps']:,} env steps, {last['updates']:,} updates, "
-              f"coverage {last['coverage']:.3f}")
+    print(f"run directory: {out}", flush=True)
+    # a bar only on a terminal; a line per evaluation always (pipes, tee, nohup and CI get those alone)
+    res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard,
+              progress=not a.no_progress and sys.stdout.isatty(), overwrite=a.overwrite)
     return 130 if res.status == "interrupted" else 0
 
 

@@ -23,7 +23,8 @@ from gcil_jax import learner as budget
 from gcil_jax import sharding
 from gcil_jax.config import Config, make_env
 from gcil_jax.plots import coverage_curve
-from gcil_jax.rundir import TrainingError, load_run_config, read_rows, write_rows  # noqa: F401  (the public names)
+from gcil_jax.rundir import (RunLock, TrainingError, append_row, load_run_config, read_rows,  # noqa: F401  (public)
+                             remove_run_files, write_rows)
 from gcil_jax.runs import build, check_buffer_fits, evaluate_run, load_demos, restore_run, seed_ids  # noqa: F401
 
 
@@ -65,11 +66,26 @@ def metrics_row(cfg: Config, fns, learner, it: int, infos: list[dict]) -> dict:
 
 
 def _resume(cfg: Config, out: str, mgr, learner, n_dev: int, log):
-    """The learner, checkpoint meta and metrics rows a resumed run continues from."""
+    """The learner, checkpoint meta and metrics rows a resumed run continues from: the newest
+    intact checkpoint (damaged newer steps are moved to ``damaged_checkpoints/``); the metrics
+    log is cut back to that checkpoint's iteration (or rebuilt from the rows it carries)."""
     if ckpt.latest_step(mgr) is None:
         raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
-    learner, meta = ckpt.restore(mgr, learner, seeds=cfg.seeds)
-    rows = [r for r in read_rows(os.path.join(out, "metrics.jsonl")) if r["iteration"] <= meta["iteration"]]
+    learner, meta, step, damaged = ckpt.restore_intact(mgr, learner, seeds=cfg.seeds, log=log)
+    meta["step"] = step
+    if damaged:
+        aside = os.path.join(out, "damaged_checkpoints")
+        os.makedirs(aside, exist_ok=True)
+        for s in damaged:
+            shutil.move(os.path.join(out, "checkpoints", str(s)), os.path.join(aside, f"{s}_{time.strftime('%Y%m%d-%H%M%S')}"))
+        mgr.reload()
+        log(f"resuming from step {step}, the newest intact checkpoint; the damaged "
+            f"step{'s' if len(damaged) > 1 else ''} {', '.join(map(str, damaged))} moved to {aside}")
+    logged = [r for r in read_rows(os.path.join(out, "metrics.jsonl"), tolerant=True) if r["iteration"] <= meta["iteration"]]
+    rows = meta.get("rows", logged)  # checkpoints carry the rows up to their iteration
+    if [r["iteration"] for r in logged] != [r["iteration"] for r in rows]:
+        log(f"note: metrics.jsonl held {len(logged)} row{'s' if len(logged) != 1 else ''} up to this checkpoint, the "
+            f"checkpoint {len(rows)}: the log is rebuilt from the checkpoint")
     write_rows(out, rows)
     log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
         f"({int(np.asarray(learner.env_steps)[0])} env steps)")
@@ -78,16 +94,6 @@ def _resume(cfg: Config, out: str, mgr, learner, n_dev: int, log):
             f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
             f"run (pass --devices {meta['devices']} to keep the split)")
     return learner, meta, rows
-
-
-def _clear_run_dir(out: str, ckpt_dir: str, old_run: bool):
-    """A fresh run's folder: an old run's checkpoints and metrics removed; a new checkpoint manager."""
-    if old_run:
-        shutil.rmtree(ckpt_dir)
-    for name in ("metrics.jsonl", "metrics.csv"):
-        if os.path.exists(os.path.join(out, name)):
-            os.remove(os.path.join(out, name))
-    return ckpt.manager(ckpt_dir)
 
 
 class _StopOnSignal:
@@ -110,7 +116,7 @@ class _StopOnSignal:
 def _log_iteration(cfg: Config, out: str, rows: list[dict], writer, plot: bool) -> None:
     """The newest metrics row to metrics.jsonl/.csv, TensorBoard and the coverage curve."""
     row = rows[-1]
-    write_rows(out, rows)
+    append_row(out, rows)
     if writer is not None:
         for k, v in row.items():
             if k != "iteration":
@@ -129,54 +135,77 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     resume); the run can be continued later with ``resume=True``.  ``stop_when(row)``, called
     after each iteration's metrics row, stops the run early when it returns True (status
     "stopped"; the iteration's checkpoint is written first).  A fresh run into a directory that
-    holds another run's checkpoints is refused unless ``overwrite``, which deletes them first
-    (else the new run's saves would collide with the old steps and a later resume could load
-    the old run).
+    holds another run's checkpoints is refused unless ``overwrite``, which deletes everything
+    that run wrote first (else the new run's saves would collide with the old steps and a later
+    resume could load the old run).  While the run writes ``out`` it holds ``out/run.lock``: a
+    second writer (or a resume of a live run) is refused.  Each evaluation logs one line; with
+    ``progress`` a bar shows the chunks between them.
     """
     cfg.validate()
-    sharding.seed_devices(cfg)  # a bad --devices fails before config.json is (re)written
-    cfg_path = os.path.join(out, "config.json")
-    ckpt_dir = os.path.join(out, "checkpoints")
-    old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
-    if resume:
-        if not os.path.exists(cfg_path):
+    sharding.seed_devices(cfg)  # a bad --devices fails before anything is written
+    lock = RunLock(out, log)
+    try:
+        cfg_path = os.path.join(out, "config.json")
+        ckpt_dir = os.path.join(out, "checkpoints")
+        old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
+        if resume and not os.path.exists(cfg_path):
             raise TrainingError(f"cannot resume: {out!r} has no config.json")
-    elif old_run and not overwrite:
-        raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
-                            "replace it with --overwrite, or give another --out")
+        if not resume and old_run and not overwrite:
+            raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
+                                "replace it with --overwrite, or give another --out")
+        return _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when)
+    finally:
+        lock.release()
+
+
+def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when) -> RunResult:
     # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
     # all come before anything in ``out`` is deleted or rewritten
+    ckpt_dir = os.path.join(out, "checkpoints")
     env = make_env(cfg)
     check_buffer_fits(cfg, env)
     env, demos, fns = build(cfg, env)
     full_iters = budget.n_iters(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
-    mgr = ckpt.manager(ckpt_dir) if resume else None
 
     learner = fns.init(seed_ids(cfg))
     n_dev = len(sharding.seed_devices(cfg))
     meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}
     rows: list[dict] = []
-    if resume:
-        learner, meta, rows = _resume(cfg, out, mgr, learner, n_dev, log)
-    if cfg.uses_env:
-        b = learner.buffer
-        log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
-            f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
-            + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {n_dev} devices"
-               if b.obs.shape[0] > cfg.seeds else ""))
+    mgr = ckpt.manager(ckpt_dir) if resume else None
+    try:
+        if resume:
+            learner, meta, rows = _resume(cfg, out, mgr, learner, n_dev, log)
+        if cfg.uses_env:
+            b = learner.buffer
+            log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
+                f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
+                + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {n_dev} devices"
+                   if b.obs.shape[0] > cfg.seeds else ""))
 
-    t0 = time.perf_counter()
-    compiled = fns.chunk.lower(learner).compile()
-    compile_s = time.perf_counter() - t0
-    log(f"compiled chunk in {compile_s:.1f} s ({cfg.cycles_per_chunk} cycles x {cfg.updates_per_cycle} updates, "
-        f"{cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} on {n_dev} device{'s' if n_dev > 1 else ''})")
-    os.makedirs(out, exist_ok=True)
-    if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
-        mgr = _clear_run_dir(out, ckpt_dir, old_run)
-    with open(cfg_path, "w") as f:
-        f.write(cfg.to_json())
+        t0 = time.perf_counter()
+        compiled = fns.chunk.lower(learner).compile()
+        log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({cfg.cycles_per_chunk} cycles x "
+            f"{cfg.updates_per_cycle} updates, {cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
+            f"on {n_dev} device{'s' if n_dev > 1 else ''})")
+        if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
+            remove_run_files(out)
+            mgr = ckpt.manager(ckpt_dir)
+        with open(os.path.join(out, "config.json"), "w") as f:
+            f.write(cfg.to_json())
+        return _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev,
+                     tensorboard, progress, log, plot, stop_when)
+    finally:
+        if mgr is not None:
+            try:
+                mgr.wait_until_finished()
+                mgr.close()
+            except Exception:  # noqa: BLE001  (a failed save was reported already)
+                pass
 
+
+def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev, tensorboard, progress,
+          log, plot, stop_when) -> RunResult:
     writer = None
     if tensorboard:
         from tensorboardX import SummaryWriter
@@ -191,9 +220,23 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     elapsed0 = meta["elapsed"]
     wall0 = time.perf_counter()
     elapsed = lambda: elapsed0 + time.perf_counter() - wall0  # noqa: E731  (across resumes)
+    # the newest checkpoint: every saved state is finite (ckpt.save refuses others)
+    saved = (meta["iteration"], meta["step"]) if "step" in meta else None
+
+    def save(it, ch, extra):
+        nonlocal saved
+        try:
+            ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
+                      {"iteration": it, "chunk": ch, "elapsed": elapsed(), "devices": n_dev, "rows": rows, **extra},
+                      seeds=cfg.seeds)
+        except ckpt.NonFiniteState as e:
+            raise TrainingError(_diverged(out, str(e), it, saved)) from None
+        saved = (it, it * cfg.chunks_per_iter + ch)
+
     try:
         it, ch = meta["iteration"], meta["chunk"]
-        iter_t, iter_steps0, iter_upd0 = time.perf_counter(), None, None
+        iter_steps0, iter_upd0 = None, None
+        iter_times = []
         # a mid-iteration checkpoint's chunk infos come back from JSON as float64: cast them to the
         # chunks' float32 (exact) so the iteration's means match an uninterrupted run's bit for bit
         infos = [{k: _as_f32(np.asarray(v)) for k, v in d.items()} for d in meta.get("infos", [])]
@@ -206,8 +249,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
             info = jax.device_get(info)
             bad = [k for k, v in info.items() if not np.all(np.isfinite(v))]
             if bad:
-                raise TrainingError(f"non-finite {', '.join(bad)} at iteration {it + 1}; stopped. "
-                                    f"The last good checkpoint is kept in {os.path.join(out, 'checkpoints')}")
+                raise TrainingError(_diverged(out, f"non-finite {', '.join(bad)}", it + 1, saved))
             infos.append(info)
             ch += 1
             bar.advance(learner, info)
@@ -215,7 +257,6 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 train_s = time.perf_counter() - iter_t
                 it, ch = it + 1, 0
                 row = metrics_row(cfg, fns, learner, it, infos)
-                cov = [row[f"coverage_seed{cfg.seed + i}"] for i in range(cfg.seeds)]
                 env_steps, updates = row["env_steps"], row["updates"]
                 row.update(wall_time=round(elapsed(), 3),
                            env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
@@ -224,24 +265,17 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
                 rows.append(row)
                 infos = []
                 iter_steps0 = None
+                iter_times.append(time.perf_counter() - iter_t)
                 _log_iteration(cfg, out, rows, writer, plot)
                 bar.iteration(it, row)
-                if not progress:  # one line per evaluation instead of the bar (logs, nohup)
-                    per_seed = f" (seeds {' / '.join(f'{c:.3f}' for c in cov)})" if cfg.seeds > 1 else ""
-                    log(f"iteration {it}/{n_iters}: {env_steps:,} env steps, {updates:,} updates, "
-                        f"coverage {row['coverage']:.3f}{per_seed}, {elapsed():,.0f} s")
-                ckpt.save(mgr, it * cfg.chunks_per_iter, learner, {"iteration": it, "chunk": 0, "elapsed": elapsed(),
-                                                           "devices": n_dev},
-                          seeds=cfg.seeds)
+                log(_evaluation_line(cfg, rows, n_iters, elapsed(), float(np.mean(iter_times)) * (n_iters - it)))
+                save(it, 0, {})
                 if stop_when is not None and it < n_iters and stop_when(row):
                     status = "stopped"
                     break
             if stop.requested and it < n_iters:
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
-                    partial = [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]
-                    ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
-                              {"iteration": it, "chunk": ch, "infos": partial,
-                               "elapsed": elapsed(), "devices": n_dev}, seeds=cfg.seeds)
+                    save(it, ch, {"infos": [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]})
                 status = "interrupted"
                 break
         if it >= n_iters and n_iters < full_iters:
@@ -251,11 +285,35 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         stop.restore()
         if writer is not None:
             writer.close()
-        mgr.wait_until_finished()
-        mgr.close()
     if status == "interrupted":
         log(f"interrupted: checkpoint saved; continue with: gcil-jax train --resume {out}")
     return RunResult(rows=rows, learner=learner, status=status)
+
+
+def _diverged(out: str, what: str, it: int, saved) -> str:
+    where = os.path.join(out, "checkpoints")
+    if saved is None:
+        return f"{what} at iteration {it}; stopped before any checkpoint was saved (nothing to resume)"
+    return (f"{what} at iteration {it}; stopped. The newest checkpoint, iteration {saved[0]} (step {saved[1]} in "
+            f"{where}), holds the finite state from before it")
+
+
+def _evaluation_line(cfg: Config, rows: list[dict], n_iters: int, elapsed: float, eta: float) -> str:
+    """One plain line per evaluation: iteration, env steps, updates, coverage (best so far, per
+    seed), the iteration's rates, time so far and to go."""
+    row = rows[-1]
+    best = max(r["coverage"] for r in rows)
+    per_seed = ""
+    if cfg.seeds > 1:
+        per_seed = " (seeds " + " / ".join(f"{row[f'coverage_seed{cfg.seed + i}']:.3f}" for i in range(cfg.seeds)) + ")"
+    return (f"iteration {row['iteration']}/{n_iters}: {row['env_steps']:,} env steps, {row['updates']:,} updates, "
+            f"coverage {row['coverage']:.3f}{per_seed}, best {best:.3f}; {row['env_steps_per_s']:,.0f} env steps/s, "
+            f"{row['updates_per_s']:,.0f} updates/s; {_clock(elapsed)} so far, ETA {_clock(eta)}")
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
 class _progress:
@@ -264,7 +322,7 @@ class _progress:
     def __init__(self, enabled: bool, total: int, done: int):
         self.p = None
         self.last = {}  # env steps / updates at the previous chunk
-        self.done = {"it": 0, "cov": float("nan")}  # the last evaluated iteration
+        self.done = {"it": 0, "cov": None}  # the last evaluated iteration
         self.t = time.perf_counter()
         if not enabled:
             return
@@ -287,8 +345,8 @@ class _progress:
             speed = f" | {(steps - self.last['s']) / dt:,.0f} steps/s {(upd - self.last['u']) / dt:,.0f} upd/s"
         self.last.update(s=steps, u=upd)
         self.t = now
-        self.p.update(self.task, advance=1, info=f"it {self.done['it']} | {steps:,} env steps | "
-                                                 f"coverage {self.done['cov']:.3f}{speed}")
+        cov = "not yet evaluated" if self.done["cov"] is None else f"coverage {self.done['cov']:.3f} (it {self.done['it']})"
+        self.p.update(self.task, advance=1, info=f"{steps:,} env steps | {cov}{speed}")
 
     def iteration(self, it, row):
         self.done.update(it=it, cov=row["coverage"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -73,25 +74,34 @@ def seed_ids(cfg: Config):
     return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
 
 
-def restore_run(run_dir: str, **overrides):
-    """(cfg, env, fns, learner, meta) from a run directory's config and latest checkpoint."""
+def _warn(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def restore_run(run_dir: str, log=_warn, **overrides):
+    """(cfg, env, fns, learner, meta) from a run directory's config and newest intact
+    checkpoint (``meta["step"]`` says which; a damaged newer one is reported through ``log``
+    and left in place)."""
     cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
+    ckpt_dir = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(ckpt_dir) or not any(n.isdigit() for n in os.listdir(ckpt_dir)):
+        raise TrainingError(f"{run_dir!r} holds no checkpoint")
     env, demos, fns = build(cfg)
-    mgr = ckpt.manager(os.path.join(run_dir, "checkpoints"))
+    mgr = ckpt.manager(ckpt_dir)
     try:
-        if ckpt.latest_step(mgr) is None:
-            raise TrainingError(f"{run_dir!r} holds no checkpoint")
-        learner, meta = ckpt.restore(mgr, fns.init(seed_ids(cfg)), seeds=cfg.seeds)
+        learner, meta, step, damaged = ckpt.restore_intact(mgr, fns.init(seed_ids(cfg)), seeds=cfg.seeds, log=log)
     finally:
         mgr.close()
-    return cfg, env, fns, learner, meta
+    if damaged:
+        log(f"using checkpoint step {step} (iteration {meta['iteration']}), the newest intact one")
+    return cfg, env, fns, learner, {**meta, "step": step}
 
 
 def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
     """Restore a run's latest checkpoint and evaluate coverage per seed."""
     cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
     metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
-    out = {"iteration": meta["iteration"], "env_steps": int(np.asarray(learner.env_steps)[0])}
+    out = {"iteration": meta["iteration"], "step": meta["step"], "env_steps": int(np.asarray(learner.env_steps)[0])}
     for name, vals in metrics.items():
         out[name] = float(vals.mean())
         out[f"{name}_per_seed"] = {str(cfg.seed + i): float(c) for i, c in enumerate(vals)}
