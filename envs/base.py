@@ -58,6 +58,10 @@ class GoalEnv(Protocol):
     def eval_goals(self) -> jax.Array:
         """The fixed evaluation goal set ``[n_eval, goal_dim]``."""
 
+    def bounds(self) -> dict[str, tuple[Any, Any]]:
+        """Per-dimension ``(low, high)`` NumPy arrays of the ``"obs"`` and ``"goal"`` a run of
+        this task can produce (from its geometry; demo files are checked against them)."""
+
     def expert_action(self, obs: jax.Array, goal: jax.Array) -> jax.Array:
         """The scripted expert's action."""
 

@@ -56,6 +56,7 @@ STEP = 0.2
 SUCCESS_DIST = 0.3
 START = np.array([0.0, 0.0, 1.0, 0.0], np.float32)  # qpos: agent x, y, block x, y
 N_EVAL = 300
+MAX_SPEED = 100.0  # bound on the block's velocity for demo-file checks (it moves < 0.2 per step)
 EVAL_SEED = 1234
 
 
@@ -123,6 +124,14 @@ class BlockPusher:
     def coverage_success(self, achieved: jax.Array, goal: jax.Array) -> jax.Array:
         """Evaluation test: the block (first two goal dims) within 0.3 of its goal."""
         return jnp.linalg.norm(achieved[..., :2] - goal[..., :2], axis=-1) < self.success_dist
+
+    def bounds(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """No walls: agent and block stay within the agent's reach from the start, ``T * 0.2``
+        (+ the block's size); block velocities within +-MAX_SPEED."""
+        reach = self.horizon * STEP + 2 * REACH
+        pos = (np.full(4, -reach, np.float32), np.full(4, reach, np.float32))
+        vel = (np.full(2, -MAX_SPEED, np.float32), np.full(2, MAX_SPEED, np.float32))
+        return {"obs": (np.concatenate([pos[0], vel[0]]), np.concatenate([pos[1], vel[1]])), "goal": pos}
 
     def eval_goals(self) -> jax.Array:
         rng = np.random.default_rng(EVAL_SEED)

@@ -112,6 +112,18 @@ class _Fetch:
         return jax.jit(jax.vmap(self.sample_goal))(keys)
 
     # -- the scripted expert ----------------------------------------------------------
+    def bounds(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The gripper within its servo box; cubes within that box widened by 0.3 (pushed or
+        thrown off the table) down to the floor; finger opening within its joint range."""
+        grip = (GRIP0 + LO, GRIP0 + HI)
+        cube = (np.r_[GRIP0[:2] + LO[:2] - 0.3, -0.1], np.r_[GRIP0[:2] + HI[:2] + 0.3, GRIP0[2] + HI[2] + 0.1])
+        rel = (cube[0] - grip[1], cube[1] - grip[0])
+        n = self.n_obj
+        lo = np.concatenate([grip[0], *[cube[0]] * n, *[rel[0]] * n, [-0.01]]).astype(np.float32)
+        hi = np.concatenate([grip[1], *[cube[1]] * n, *[rel[1]] * n, [0.06]]).astype(np.float32)
+        goal = (np.tile(cube[0], n).astype(np.float32), np.tile(cube[1], n).astype(np.float32))
+        return {"obs": (lo, hi), "goal": goal}
+
     def expert_action(self, obs: jax.Array, goal: jax.Array) -> jax.Array:
         grip, finger = obs[:3], obs[-1]
         cubes = self._cubes_of(obs)

@@ -198,6 +198,11 @@ class FourRooms:
     def is_success(self, achieved: jax.Array, goal: jax.Array) -> jax.Array:
         return jnp.linalg.norm(achieved - goal, axis=-1) < self.success_dist
 
+    def bounds(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The free space's bounding box ``[-19.5, 3.5]^2`` (inside the outer wall ring)."""
+        box = (np.full(2, -OFFSET + 0.5, np.float32), np.full(2, GRID - OFFSET - 1.5, np.float32))
+        return {"obs": box, "goal": box}
+
     def eval_goals(self) -> jax.Array:
         return jnp.asarray(FREE_CENTRES)
 

@@ -58,6 +58,8 @@ def reference_curves(env: str = "four_rooms") -> dict[str, tuple[np.ndarray, np.
 
 def parse_variant(spec: str) -> tuple[str, dict]:
     label, _, rest = spec.partition(":")
+    if not label.strip() or os.sep in label or label in (".", ".."):
+        raise ValueError(f"variant {spec!r}: give it a label (LABEL:key=value,...), a plain name for its run folder")
     fields = {f.name: f for f in dataclasses.fields(Config)}
     kw = {}
     for item in filter(None, rest.split(",")):
@@ -79,12 +81,16 @@ def variant_configs(specs: list[str], base: Config) -> list[tuple[str, Config]]:
     """Every ``LABEL:key=value,...`` as a validated config: ``base``'s recipe for the variant's
     method with ``base``'s seeds and budget, then the variant's fields (ValueError otherwise)."""
     from gcil_jax import recipes
+    from gcil_jax.config import foreign_options
 
     out = []
     for spec in specs:
         label, kw = parse_variant(spec)
         try:
             budget = dict(seeds=base.seeds, total_steps=base.total_steps)
+            foreign = foreign_options(base.env, kw)
+            if foreign:
+                raise ValueError("; ".join(foreign))
             out.append((label, recipes.resolve(base.env, base.recipe, (budget, kw))))
         except (TypeError, ValueError) as e:
             raise ValueError(f"variant {label!r}: {e}") from None

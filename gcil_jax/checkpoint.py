@@ -163,8 +163,9 @@ def restore_intact(mgr: ocp.CheckpointManager, template: Any, seeds: int | None 
             learner, meta = restore(mgr, template, step, seeds=seeds)
         except CheckpointError as e:
             faults.append(str(e))
-            if log is not None:
-                log(f"warning: {e}; trying the step before" if step != steps[-1] else f"warning: {e}")
             continue
+        if log is not None:
+            for f in faults:
+                log(f"warning: {f}")
         return learner, meta, step, steps[: len(faults)]
     raise CheckpointError(f"no intact checkpoint in {str(mgr.directory)!r}: " + "; ".join(faults))

@@ -330,13 +330,18 @@ def cmd_eval(a) -> int:
 
 
 def cmd_demos(a) -> int:
+    from gcil_jax.config import foreign_options
+
+    given = {k: v for k, v in (("walls", a.walls), ("pusher_dynamics", a.pusher_dynamics)) if v is not None}
+    foreign = foreign_options(a.env, given)
+    if foreign:
+        raise ValueError("; ".join(foreign))
+    if os.path.isdir(a.out):
+        raise ValueError(f"--out {a.out!r} is a folder; give a file name such as {os.path.join(a.out, 'demos.npz')}")
+    _check_out(os.path.dirname(os.path.abspath(a.out)))
     from gcil_jax import envs
     from gcil_jax import demos as dm
 
-    if a.walls is not None and a.env != "four_rooms":
-        raise ValueError(f"--walls is a four_rooms option, not one of {a.env}")
-    if a.pusher_dynamics is not None and a.env != "block_pusher":
-        raise ValueError(f"--pusher-dynamics is a block_pusher option, not one of {a.env}")
     env = envs.make(a.env, **({"dynamics": a.pusher_dynamics or Config().pusher_dynamics} if a.env == "block_pusher" else
                               {"walls": a.walls or Config().walls} if a.env == "four_rooms" else {}))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
@@ -476,10 +481,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """The ``gcil-jax`` command: :func:`main`, with other threads' stderr silenced for the
-    process's life (see :class:`_MainThreadStderr`) unless GCIL_JAX_TRACEBACK is set."""
+    """The ``gcil-jax`` command: :func:`main`, with other threads' stderr and XLA's C++
+    warnings silenced for the process's life (see :class:`_MainThreadStderr`) unless
+    GCIL_JAX_TRACEBACK is set."""
     if os.environ.get(DEBUG_ENV, "") in ("", "0"):
         sys.stderr = _MainThreadStderr(sys.stderr)
+        # XLA's C++ warnings (e.g. one per executable loaded from the compilation cache) say nothing to a user
+        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     sys.exit(main())
 
 

@@ -117,13 +117,11 @@ def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True)
 
 def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "this method") -> tuple[Episodes, bool]:
     """Read and validate a demo file for ``env``; returns (episodes, has_actions)."""
-    if not os.path.isfile(path):
+    if os.path.isdir(path):
+        raise DemoFileError(f"demo file {path!r} is a folder; give the .npz file (gcil-jax demos writes one)")
+    if not os.path.exists(path):
         raise DemoFileError(f"demo file {path!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except Exception as e:  # zipfile.BadZipFile, ValueError (pickled objects), OSError
-        raise DemoFileError(f"demo file {path!r} is not a readable .npz archive ({type(e).__name__}: {e})") from None
+    data = _read_npz(path)
     for k in ("states", "goals", "lengths", "env"):
         if k not in data:
             raise DemoFileError(f"demo file {path!r} lacks key {k!r} (has: {', '.join(sorted(data)) or 'nothing'})")
@@ -161,12 +159,13 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
                             "state-only demos train goalgail/gail with --disc-input sg or ssg and --no-expert-replay")
     else:
         actions = np.zeros((n, T, env.act_dim), np.float32)
+    bounds = env.bounds()
+    limits = {"states": bounds["obs"], "goals": bounds["goal"],
+              "actions": (-np.ones(env.act_dim, np.float32), np.ones(env.act_dim, np.float32))}
     for k, v in arrays.items():
         if not np.issubdtype(v.dtype, np.floating):
             raise DemoFileError(f"demo key {k!r} must be floating point, got {v.dtype}")
-        valid = v if k == "goals" else _valid_rows(v, lengths + (1 if k == "states" else 0))
-        if not np.isfinite(valid).all():
-            raise DemoFileError(f"demo key {k!r} contains NaN or inf")
+        _check_within(k, v, None if k == "goals" else lengths + (1 if k == "states" else 0), limits[k], env.name)
     states = states.astype(np.float32)
     eps = Episodes(obs=jnp.asarray(states), ag=env.achieved_goal(jnp.asarray(states)),
                    actions=jnp.asarray(actions, jnp.float32), goal=jnp.asarray(goals, jnp.float32),
@@ -174,6 +173,48 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
     return eps, has_actions
 
 
-def _valid_rows(v: np.ndarray, upto: np.ndarray) -> np.ndarray:
-    mask = np.arange(v.shape[1])[None, :] < upto[:, None]
-    return v[mask]
+def _read_npz(path: str) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` archive, read without unpickling; one-line errors."""
+    import zipfile
+
+    with open(path, "rb") as f:
+        head = f.read(6)
+    if head.startswith(b"\x93NUMPY"):
+        raise DemoFileError(f"demo file {path!r} holds one bare array (.npy), not the .npz archive of named "
+                            "arrays that gcil-jax demos writes")
+    if not head.startswith(b"PK"):
+        raise DemoFileError(f"demo file {path!r} is not an .npz archive (it does not start with the zip signature)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError) as e:
+        raise DemoFileError(f"demo file {path!r} is not a readable .npz archive ({type(e).__name__})") from None
+    except ValueError as e:
+        what = ("holds Python objects, which are never unpickled" if "allow_pickle" in str(e)
+                else f"cannot be read ({' '.join(str(e).split())})")
+        raise DemoFileError(f"demo file {path!r} is not a valid demo archive: it {what}") from None
+    except Exception as e:  # noqa: BLE001  (numpy's many ways to reject a damaged member)
+        raise DemoFileError(f"demo file {path!r} is damaged ({type(e).__name__})") from None
+
+
+def _check_within(key: str, v: np.ndarray, upto: np.ndarray | None, limits, task: str) -> None:
+    """Finite values within the task's bounds, up to each episode's length (padding unchecked)."""
+    lo, hi = limits
+    valid = np.ones(v.shape[:1], bool) if upto is None else np.arange(v.shape[1])[None, :] < upto[:, None]
+    x = v[valid]  # (m, dim)
+    where = np.argwhere(valid)
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i = np.argwhere(bad)[0]
+        raise DemoFileError(f"demo key {key!r} contains NaN or inf ({_at(where[i[0]], i[1])})")
+    tol = 1e-4 * (1 + np.maximum(np.abs(lo), np.abs(hi)))
+    out = (x < lo - tol) | (x > hi + tol)
+    if out.any():
+        i = np.argwhere(out)[0]
+        d = i[1]
+        raise DemoFileError(f"demo key {key!r} has {x[i[0], d]:.6g} at {_at(where[i[0]], d)}, outside {task}'s bounds "
+                            f"[{lo[d]:.6g}, {hi[d]:.6g}] for that dimension")
+
+
+def _at(idx, dim) -> str:
+    return f"episode {idx[0]}" + (f", step {idx[1]}" if len(idx) > 1 else "") + f", dimension {dim}"

@@ -150,6 +150,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
         if resume and not os.path.exists(cfg_path):
             raise TrainingError(f"cannot resume: {out!r} has no config.json")
+        if resume and not (os.path.isdir(ckpt_dir) and any(n.isdigit() for n in os.listdir(ckpt_dir))):
+            raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
         if not resume and old_run and not overwrite:
             raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
                                 "replace it with --overwrite, or give another --out")

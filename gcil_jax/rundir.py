@@ -146,6 +146,7 @@ class RunLock:
         if stale != "unknown":
             log(f"note: took over the lock of a run that is gone ({stale})")
         os.ftruncate(fd, 0)
+        os.lseek(fd, 0, os.SEEK_SET)
         os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
                                  "since": time.strftime("%Y-%m-%d %H:%M:%S")}).encode())
         os.fsync(fd)

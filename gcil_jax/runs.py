@@ -97,9 +97,9 @@ def restore_run(run_dir: str, log=_warn, **overrides):
     return cfg, env, fns, learner, {**meta, "step": step}
 
 
-def evaluate_run(run_dir: str, eval_noise: float | None = None) -> dict:
-    """Restore a run's latest checkpoint and evaluate coverage per seed."""
-    cfg, env, fns, learner, meta = restore_run(run_dir, eval_noise=eval_noise)
+def evaluate_run(run_dir: str, eval_noise: float | None = None, log=_warn) -> dict:
+    """Restore a run's newest intact checkpoint and evaluate coverage per seed."""
+    cfg, env, fns, learner, meta = restore_run(run_dir, log=log, eval_noise=eval_noise)
     metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
     out = {"iteration": meta["iteration"], "step": meta["step"], "env_steps": int(np.asarray(learner.env_steps)[0])}
     for name, vals in metrics.items():

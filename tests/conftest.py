@@ -44,3 +44,16 @@ def demos(env):
 
 def tiny(**kw) -> Config:
     return dataclasses.replace(TINY, **kw)
+
+
+def assert_within_bounds(env, eps):
+    """Every observation of ``eps`` (the whole horizon) and every goal lies in ``env.bounds()``,
+    the box demo files are checked against."""
+    import numpy as np
+
+    b = env.bounds()
+    for what, x in (("obs", np.asarray(eps.obs)), ("goal", np.asarray(eps.goal))):
+        lo, hi = b[what]
+        assert x.shape[-1] == lo.shape[0] == hi.shape[0]
+        assert (x >= lo).all() and (x <= hi).all(), (what, x.min(axis=tuple(range(x.ndim - 1))), x.max(
+            axis=tuple(range(x.ndim - 1))), lo, hi)

@@ -10,6 +10,7 @@ from gcil_jax import envs
 from gcil_jax.envs.block_pusher import DYNAMICS, REACH, START, feasible
 from gcil_jax import demos as dm
 from gcil_jax.config import PUSHER_DYNAMICS, Config
+from conftest import assert_within_bounds
 from gcil_jax.demos import collect_episodes, noisy_expert
 
 
@@ -116,9 +117,10 @@ def test_goals_are_feasible_and_success_tests(bp):
 
 def test_expert_success_rate(bp_any):
     goals = bp_any.eval_goals()[:100]
-    _, succ = jax.jit(lambda k: collect_episodes(bp_any, noisy_expert(bp_any), k, 100, goals))(jax.random.PRNGKey(0))
+    eps, succ = jax.jit(lambda k: collect_episodes(bp_any, noisy_expert(bp_any), k, 100, goals))(jax.random.PRNGKey(0))
     rate = float(jnp.mean(succ.astype(jnp.float32)))
     assert rate >= 0.95, rate
+    assert_within_bounds(bp_any, eps)
 
 
 def test_second_success_test_matches_a_numpy_reference(bp):

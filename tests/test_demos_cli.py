@@ -102,12 +102,12 @@ def test_unreadable_files(tmp_path, env):
         dm.load(str(tmp_path / "nope.npz"), env)
     junk = tmp_path / "junk.npz"
     junk.write_text("not a zip")
-    with pytest.raises(dm.DemoFileError, match="not a readable .npz"):
+    with pytest.raises(dm.DemoFileError, match="is not an .npz archive"):
         dm.load(str(junk), env)
     pickled = tmp_path / "obj.npz"
     with open(pickled, "wb") as f:
         np.savez(f, states=np.array([{"a": 1}], dtype=object), goals=np.zeros(2), lengths=np.ones(1, int), env="four_rooms")
-    with pytest.raises(dm.DemoFileError, match="not a readable .npz"):
+    with pytest.raises(dm.DemoFileError, match="holds Python objects, which are never unpickled"):
         dm.load(str(pickled), env)
 
 
@@ -143,11 +143,11 @@ def test_cli_errors_are_one_line(tmp_path):
     junk.write_text("x")
     r = _cli("train", "--algo", "bc", "--demos", str(junk), "--out", str(tmp_path / "r"), "--no-progress")
     assert r.returncode == 1 and "Traceback" not in r.stderr
-    assert r.stderr.strip().count("\n") == 0 and "not a readable .npz" in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "not an .npz archive" in r.stderr
     r = _cli("eval", str(tmp_path / "missing"))
     assert r.returncode == 1 and "not a run directory" in r.stderr
     r = _cli("train", "--resume", str(tmp_path / "missing"))
-    assert r.returncode == 1 and "no config.json" in r.stderr
+    assert r.returncode == 1 and "is not a folder" in r.stderr
 
 
 def test_more_cli_errors_are_one_line(tmp_path, capsys):
@@ -210,12 +210,12 @@ def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
         (["plot", "curve", _bad_run_dir(tmp_path, "rows2", metrics=row + "1\n")], "line 2: not a metrics row"),
         (["plot", "curve", _bad_run_dir(tmp_path, "ok", metrics=row), "--out", str(tmp_path)], "is a folder"),
         (["train", "--algo", "her", "--demos", str(a_file)], "learns without demonstrations"),
-        (["train", "--algo", "her", "--out", str(a_file / "sub")], "Not a directory"),
-        (["demos", "--n", "2", "--out", str(tmp_path)], "Is a directory"),
+        (["train", "--algo", "her", "--out", str(a_file / "sub")], "which is a file"),
+        (["demos", "--n", "2", "--out", str(tmp_path)], "is a folder"),
         (["bench", "--algo", ","], "unknown algo ','"),
         (["bench", "--env-steps", "--out", str(tmp_path / "t.md")], "give the JSON file"),
-        (["demos", "--env", "block_pusher", "--walls", "refuse"], "--walls is a four_rooms option"),
-        (["demos", "--pusher-dynamics", "light"], "--pusher-dynamics is a block_pusher option"),
+        (["demos", "--env", "block_pusher", "--walls", "refuse"], "--walls is an option of four_rooms, not of block_pusher"),
+        (["demos", "--pusher-dynamics", "light"], "--pusher-dynamics is an option of block_pusher, not of four_rooms"),
         (["train", "--algo", "her", "--buffer-episodes", "1000000000", "--out", str(tmp_path / "big")],
          "lower --buffer-episodes"),
         (["bench", "--seeds", ""], "--seeds must list at least one integer"),

@@ -105,8 +105,17 @@ def test_expert_reaches_eval_goals(env):
 
     goals = env.eval_goals()
     assert goals.shape == (488, 2)
-    _, succ = jax.jit(lambda k: collect_episodes(env, noisy_expert(env), k, 488, goals))(jax.random.PRNGKey(0))
+    eps, succ = jax.jit(lambda k: collect_episodes(env, noisy_expert(env), k, 488, goals))(jax.random.PRNGKey(0))
     assert float(succ.mean()) >= 0.99
+    # the map's bounds (demo files are checked against them) hold the expert's and a random walk's states,
+    # and are tight: the expert reaches within 1 of every side
+    from conftest import assert_within_bounds
+
+    assert_within_bounds(env, eps)
+    walk, _ = jax.jit(lambda k: collect_episodes(env, noisy_expert(env, eps=1.0), k, 64))(jax.random.PRNGKey(1))
+    assert_within_bounds(env, walk)
+    lo, hi = env.bounds()["obs"]
+    assert (np.asarray(eps.obs).min(axis=(0, 1)) < lo + 1).all() and (np.asarray(eps.obs).max(axis=(0, 1)) > hi - 1).all()
 
 
 def test_slide_walls_keep_the_free_axis():

@@ -9,6 +9,7 @@ import pytest
 
 from gcil_jax import envs
 from gcil_jax.cli import main
+from conftest import assert_within_bounds
 from gcil_jax.demos import collect_episodes, noisy_expert
 
 TASKS = ("block_pusher", "fetch_pick_and_place", "fetch_stack_two")
@@ -82,6 +83,7 @@ def test_fetch_expert_success_rate(name, n):
     assert float(jnp.mean(succ.astype(jnp.float32))) >= 0.95
     # success is reached by moving the cubes (a goal may happen to lie next to the start cube)
     assert float(jnp.median(eps.length)) > 10
+    assert_within_bounds(env, eps)  # the bounds demo files are checked against hold the expert's rollouts
 
 
 @pytest.mark.parametrize("name", ["fetch_pick_and_place", "fetch_stack_two"])
