@@ -76,7 +76,7 @@ class Config:
     bc_anneal_every: int = opt(250, "method", "bc_her: rollouts between BC weight annealing steps", lo=1)
     # ---------------------------------------------------------------- budget
     total_steps: int = opt(2_400_000, "budget", "training budget in env steps (gradient updates for bc), rounded "
-                           "up to whole iterations", lo=1)
+                           "up to whole iterations (the step counters are 32-bit)", lo=1, hi=2_000_000_000)
     n_envs: int = opt(8, "budget", "parallel envs (episodes) per cycle", lo=1)
     updates_per_cycle: int = opt(100, "budget", "policy updates per cycle", lo=1)
     disc_updates_per_cycle: int = opt(50, "budget", "discriminator updates per cycle", lo=0)
@@ -117,7 +117,8 @@ class Config:
     demos: str | None = opt(None, "demos", "demonstration .npz (gcil-jax demos); builtin = n-demos episodes of the "
                             "built-in scripted expert, generated on the fly", none="builtin")
     n_demos: int = opt(20, "demos", "number of built-in demos", lo=1)
-    demo_seed: int = opt(0, "demos", "goal-sampling seed of the built-in demos (independent of the training seeds)")
+    demo_seed: int = opt(0, "demos", "goal-sampling seed of the built-in demos (independent of the training seeds)",
+                         lo=0, hi=2**30)
     demo_eps: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: probability of a uniform random "
                           "action", lo=0.0, hi=1.0)
     demo_sigma: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: Gaussian action noise std", lo=0.0)
@@ -140,7 +141,7 @@ class Config:
     eval_noise: float = opt(0.0, "evaluation", "Gaussian action noise std during evaluation (0: deterministic; "
                             "the authors' protocol: 0.15)", lo=0.0, hi=1.0)
     # ---------------------------------------------------------------- run
-    seed: int = opt(0, "run", "first seed; seeds are seed, seed+1, ...")
+    seed: int = opt(0, "run", "first seed; seeds are seed, seed+1, ...", lo=0, hi=2**30)
     seeds: int = opt(1, "run", "independent seeds trained at once in one vmapped program", lo=1)
     devices: int = opt(0, "run", "at most this many devices the seeds are split over (one per CPU core), the fewest "
                        "giving each the smallest share; a count that does not divide seeds repeats the last seed; "

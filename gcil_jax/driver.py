@@ -166,8 +166,12 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
     ckpt_dir = os.path.join(out, "checkpoints")
     env = make_env(cfg)
     check_buffer_fits(cfg, env)
-    env, demos, fns = build(cfg, env)
     full_iters = budget.n_iters(cfg, env)
+    if max(full_iters * budget.steps_per_iter(cfg, env), budget.total_updates(cfg, env)) >= 2**31:
+        raise TrainingError(f"{full_iters:,} iterations of {budget.steps_per_iter(cfg, env):,} env steps and "
+                            f"{budget.total_updates(cfg, env):,} updates overflow the 32-bit step counters: lower "
+                            "--total-steps or --updates-per-cycle")
+    env, demos, fns = build(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
 
     learner = fns.init(seed_ids(cfg))
