@@ -257,10 +257,11 @@ def flag_name(name: str) -> str:
 
 def range_text(m: dict) -> str | None:
     lo, hi = m["lo"], m["hi"]
+    g = lambda x: str(x) if isinstance(x, int) else f"{x:g}"  # noqa: E731  (integers in full)
     if lo is not None and hi is not None:
-        return f"in {'(' if m['lo_open'] else '['}{lo:g}, {hi:g}{')' if m['hi_open'] else ']'}"
+        return f"in {'(' if m['lo_open'] else '['}{g(lo)}, {g(hi)}{')' if m['hi_open'] else ']'}"
     if lo is not None:
-        return f"{'>' if m['lo_open'] else '>='} {lo:g}"
+        return f"{'>' if m['lo_open'] else '>='} {g(lo)}"
     return None
 
 

@@ -162,6 +162,9 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
     bounds = env.bounds()
     limits = {"states": bounds["obs"], "goals": bounds["goal"],
               "actions": (-np.ones(env.act_dim, np.float32), np.ones(env.act_dim, np.float32))}
+    if not require_actions:  # never read by this run: not checked, and zeros in their place
+        arrays.pop("actions", None)
+        actions = np.zeros((n, T, env.act_dim), np.float32)
     for k, v in arrays.items():
         if not np.issubdtype(v.dtype, np.floating):
             raise DemoFileError(f"demo key {k!r} must be floating point, got {v.dtype}")

@@ -162,7 +162,7 @@ def test_more_cli_errors_are_one_line(tmp_path, capsys):
                             (["bench", "--algo", "nope"], 1, "unknown algo 'nope'"),
                             (["bench", "--env", "four_rooms,block_pusher"], 1, "takes one --env"),
                             (["train", "--env", "mars"], 2, "invalid choice"),
-                            (["train", "--total-steps", "0"], 2, "must be >= 1"),
+                            (["train", "--total-steps", "0"], 2, "must be in [1, 2000000000]"),
                             (["train", "--devices", "-1"], 2, "devices must be >= 0")):
         try:
             rc = main(argv)

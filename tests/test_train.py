@@ -163,9 +163,14 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
     # a non-finite loss stops the run and keeps the last good checkpoint
     bad = tiny(algo="her", seeds=2, critic_lr=1e30, total_steps=3 * 2 * 2 * 2 * 300)
-    with pytest.raises(TrainingError, match="non-finite"):
+    with pytest.raises(TrainingError, match=r"non-finite .* at iteration 3; stopped\. The newest checkpoint, "
+                                             r"iteration 2 \(step 4 in "):
         run(bad, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
     assert _ckpt_steps(tmp_path / "part")[-1] == 4  # iteration 2 x 2 chunks
+    # diverged before the first checkpoint: the message says there is none
+    with pytest.raises(TrainingError, match="at iteration 1; stopped before any checkpoint was saved"):
+        run(bad, str(tmp_path / "diverged"), progress=False, plot=False, log=lambda s: None)
+    assert not (tmp_path / "diverged" / "checkpoints").exists() or not os.listdir(tmp_path / "diverged" / "checkpoints")
     # a fresh run into a directory holding another run is refused (nothing touched) unless overwrite
     saved = (tmp_path / "full" / "config.json").read_text()
     with pytest.raises(TrainingError, match="already holds a run"):
