@@ -112,7 +112,7 @@ def test_lock_refuses_a_second_writer_and_takes_over_a_dead_ones(tmp_path):
     from gcil_jax.driver import run
 
     with pytest.raises(TrainingError, match="being written"):  # train and resume alike, before anything is built
-        run(tiny(), str(d), progress=False, plot=False, log=lambda s: None)
+        run(CFG, str(d), progress=False, plot=False, log=lambda s: None)
     held.release()
     assert not d.exists()  # the lock made the folder; nothing else was written, so it is gone again
     # a lock file left by a killed process (no flock on it any more) is taken over, with a note
@@ -144,13 +144,16 @@ def test_lock_holds_across_processes(tmp_path):
 
 
 # ------------------------------------------------------------------ damaged checkpoints and metrics
+CFG = tiny(algo="her", seeds=2)  # test_train's resume test compiles the same chunk (one persistent-cache entry)
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A tiny two-iteration run (checkpoint steps 2 and 4)."""
     from gcil_jax.driver import run
 
     d = tmp_path_factory.mktemp("trained") / "run"
-    res = run(tiny(), str(d), progress=False, plot=False, log=lambda s: None)
+    res = run(CFG, str(d), progress=False, plot=False, log=lambda s: None)
     assert sorted(os.listdir(d / "checkpoints")) == ["2", "4"]
     return d, res
 
@@ -188,7 +191,7 @@ def test_a_damaged_checkpoint_falls_back_to_the_intact_one(trained, tmp_path, ho
         return
     # resume continues from step 2, moves step 4 aside, and redoes iteration 2 exactly
     log = []
-    again = run(tiny(), str(d), resume=True, progress=False, plot=False, log=log.append)
+    again = run(CFG, str(d), resume=True, progress=False, plot=False, log=log.append)
     assert [m for m in log if "damaged step 4 moved to" in m]
     assert os.listdir(d / "damaged_checkpoints")[0].startswith("4_")
     assert [r["coverage"] for r in again.rows] == [r["coverage"] for r in full.rows]
@@ -209,13 +212,14 @@ def test_metrics_log_damaged_or_emptied_is_rebuilt_on_resume(trained, tmp_path):
     from gcil_jax.rundir import read_rows
 
     src, full = trained
-    for name, text in (("emptied", ""), ("torn", '{"iteration": 1, "env_st'), ("garbage", "\x00\xff junk\n" * 3)):
+    # (a torn last line alone is read past everywhere: test_a_torn_last_line_is_skipped_when_reading)
+    for name, text in (("emptied", ""), ("garbage", '{"iteration": 1, "env_st\n' + "\x00\xff junk\n" * 3)):
         d = tmp_path / name
         shutil.copytree(src, d)
         shutil.rmtree(d / "checkpoints" / "4")  # resume from iteration 1
         (d / "metrics.jsonl").write_text(text)
         log = []
-        res = run(tiny(), str(d), resume=True, progress=False, plot=False, log=log.append)
+        res = run(CFG, str(d), resume=True, progress=False, plot=False, log=log.append)
         assert [m for m in log if "the log is rebuilt from the checkpoint" in m], (name, log)
         assert [r["coverage"] for r in read_rows(str(d / "metrics.jsonl"))] == [r["coverage"] for r in full.rows]
         assert len(res.rows) == 2
@@ -242,7 +246,7 @@ def test_overwrite_removes_everything_the_old_run_wrote(trained, tmp_path):
         (d / name).parent.mkdir(exist_ok=True)
         (d / name).write_text("old")
     (d / "notes.txt").write_text("the user's")
-    run(tiny(), str(d), max_iters=1, overwrite=True, progress=False, plot=False, log=lambda s: None)
+    run(CFG, str(d), max_iters=1, overwrite=True, progress=False, plot=False, log=lambda s: None)
     assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "metrics.csv", "metrics.jsonl", "notes.txt"]
     assert sorted(os.listdir(d / "checkpoints")) == ["2"]
 
@@ -255,11 +259,12 @@ def test_a_full_disk_is_one_line(tmp_path):
     d = tmp_path / "run"
     args = ["train", "--algo", "her", "--hidden", "32,32", "--disc-hidden", "32,32", "--n-envs", "2",
             "--updates-per-cycle", "4", "--cycles-per-chunk", "2", "--chunks-per-iter", "2", "--batch-size", "32",
-            "--buffer-episodes", "40", "--total-steps", "2400", "--recipe", "tuned", "--lr-decay", "none",
-            "--out", str(d)]
-    # as from a user's shell: no compilation cache to write into (it would hit the limit too), and
-    # not the TF_CPP_MIN_LOG_LEVEL that importing jax in this test process set
-    env = {k: v for k, v in os.environ.items() if k not in ("TF_CPP_MIN_LOG_LEVEL", "JAX_COMPILATION_CACHE_DIR")}
+            "--expert-batch-size", "16", "--buffer-episodes", "40", "--n-demos", "4", "--seeds", "2",
+            "--total-steps", "2400", "--lr-decay", "none", "--out", str(d)]
+    # as from a user's shell: without the TF_CPP_MIN_LOG_LEVEL that importing jax in this test
+    # process set; the suite's compilation cache is read but not written (that would hit the limit too)
+    env = {k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"}
+    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "1000000"
     r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 1, r.stderr[-3000:]
     assert r.stderr.count("\n") == 1 and "cannot write checkpoint step 2" in r.stderr, r.stderr[-3000:]
