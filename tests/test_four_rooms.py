@@ -91,9 +91,10 @@ def test_auto_reset_draws_fresh_goals(env):
     key = jax.random.PRNGKey(3)
     s = env.reset(key)
     goals = [np.asarray(s.goal)]
+    step = jax.jit(lambda s, k: auto_reset_step(env, s, jnp.zeros(2), k))  # 900 eager steps took 25 s
     for i in range(3 * env.horizon):
         k = jax.random.fold_in(key, i)
-        s = auto_reset_step(env, s, jnp.zeros(2), k)
+        s = step(s, k)
         if int(s.t) == 0:
             goals.append(np.asarray(s.goal))
     assert len(goals) == 4

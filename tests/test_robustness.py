@@ -54,6 +54,15 @@ def test_help_imports_neither_jax_nor_mujoco():
     assert "usage: gcil-jax train" in r.stdout
 
 
+def test_task_names_match_the_registry():
+    """The CLI lists tasks from config.TASKS so that --help need not import them."""
+    from gcil_jax import envs
+    from gcil_jax.config import TASKS
+    from gcil_jax.experiments import ENVS
+
+    assert set(TASKS) == set(envs.REGISTRY) and ENVS == TASKS
+
+
 def test_argparse_errors_are_short(capsys):
     rc, _, err = _call(["train", "--dleta", "3"], capsys)
     assert rc == 2 and err.count("\n") == 1 and "did you mean --delta?" in err and "see gcil-jax train --help" in err

@@ -283,16 +283,17 @@ def test_demo_q_metrics_against_a_per_transition_loop(env, demos):
     L, _ = fns.chunk(fns.init(jnp.arange(2)))
     m = fns.evaluate_metrics(L)
     assert "demo_q_prefers_policy" not in fns_keys(tr.make_train(tiny(algo="her"), env, demos), L)
+    # every demo cut to its valid transitions, then all of them stacked into one batch per seed
+    lengths = [int(n) for n in np.asarray(demos.length)]
+    obs = np.concatenate([np.asarray(demos.obs[i, :n]) for i, n in enumerate(lengths)])
+    act = np.concatenate([np.asarray(demos.actions[i, :n]) for i, n in enumerate(lengths)])
+    goal = np.concatenate([np.repeat(np.asarray(demos.goal[i])[None], n, 0) for i, n in enumerate(lengths)])
     for s in range(2):
         one = jax.tree.map(lambda x: x[s], L)
-        prefer, gap = [], []
-        for i in range(demos.obs.shape[0]):
-            n = int(demos.length[i])
-            obs, act = np.asarray(demos.obs[i, :n]), np.asarray(demos.actions[i, :n])
-            o, g = one.norm(obs, np.repeat(np.asarray(demos.goal[i])[None], n, 0), fns.nets.norm_clip)
-            q_e = np.asarray(fns.nets.critic(one.critic, o, g, act))
-            q_pi = np.asarray(fns.nets.critic(one.critic, o, g, fns.nets.actor(one.actor, o, g)))
-            prefer.extend(q_pi > q_e), gap.extend(q_e - q_pi)
+        o, g = one.norm(obs, goal, fns.nets.norm_clip)
+        q_e = np.asarray(fns.nets.critic(one.critic, o, g, act))
+        q_pi = np.asarray(fns.nets.critic(one.critic, o, g, fns.nets.actor(one.actor, o, g)))
+        prefer, gap = q_pi > q_e, q_e - q_pi
         assert 0.0 < np.mean(prefer) < 1.0
         assert float(m["demo_q_prefers_policy"][s]) == pytest.approx(np.mean(prefer), abs=1e-6)
         assert float(m["demo_q_gap"][s]) == pytest.approx(np.mean(gap), rel=1e-4, abs=1e-6)
