@@ -248,7 +248,7 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     rc = main(["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
                "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",
                "--n-demos", "3", "--total-steps", "2400", "--out", str(out), "--tensorboard", "--no-progress",
-               "--buffer-episodes", "8"])
+               "--buffer-episodes", "8", "--lr-decay", "none"])  # constant rates: the runs below share its compile
     assert rc == 0
     for name in ("config.json", "metrics.csv", "metrics.jsonl", "coverage.png", "checkpoints"):
         assert (out / name).exists(), name
@@ -267,7 +267,7 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     # the same --out again: refused in one line, the run left as it was; --overwrite starts afresh
     args = ["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
             "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",
-            "--n-demos", "3", "--out", str(out), "--no-progress", "--buffer-episodes", "8"]
+            "--n-demos", "3", "--out", str(out), "--no-progress", "--buffer-episodes", "8", "--lr-decay", "none"]
     cfg_text = (out / "config.json").read_text()
     assert main(args + ["--total-steps", "1200"]) == 1
     err = capsys.readouterr().err

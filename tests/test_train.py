@@ -190,7 +190,7 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     args = [sys.executable, "-m", "gcil_jax.cli", "train", "--algo", "her", "--hidden", "16,16",
             "--n-envs", "2", "--updates-per-cycle", "2", "--cycles-per-chunk", "2", "--chunks-per-iter", "2",
             "--batch-size", "16", "--total-steps", str(40 * 2400), "--out", str(out), "--no-progress",
-            "--buffer-episodes", "8"]
+            "--buffer-episodes", "8", "--lr-decay", "none"]  # constant rates: the resume's other total shares the compile
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     t0 = time.time()
