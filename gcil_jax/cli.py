@@ -264,6 +264,11 @@ def _resume_config(a: argparse.Namespace) -> Config:
             raise ValueError(f"--resume continues the run in {a.resume!r} with its own config.json: drop {flag}")
     if not os.path.isdir(a.resume):
         raise ValueError(f"cannot resume: {a.resume!r} is not a folder")
+    from gcil_jax.rundir import lock_holder
+
+    holder = lock_holder(a.resume)
+    if holder is not None:  # a live run (perhaps still compiling, before its config.json)
+        raise ValueError(f"cannot resume {a.resume!r}: it is being written by another gcil-jax process ({holder})")
     if not os.path.exists(os.path.join(a.resume, "config.json")):
         raise ValueError(f"cannot resume: {a.resume!r} has no config.json")
     cfg = load_run_config(a.resume, rebuild=True)

@@ -166,6 +166,25 @@ class RunLock:
             os.rmdir(out)  # a run refused before writing anything leaves no empty folder
 
 
+def lock_holder(out: str) -> str | None:
+    """Who holds ``out``'s run lock right now (None: nobody), without taking it."""
+    import fcntl
+
+    try:
+        fd = os.open(os.path.join(out, RunLock.NAME), os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return _read_holder(fd)
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
 def _read_holder(fd: int) -> str:
     try:
         os.lseek(fd, 0, 0)

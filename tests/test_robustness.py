@@ -113,11 +113,14 @@ def test_refused_flags(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ the lock
-def test_lock_refuses_a_second_writer_and_takes_over_a_dead_ones(tmp_path):
+def test_lock_refuses_a_second_writer_and_takes_over_a_dead_ones(tmp_path, capsys):
     d = tmp_path / "run"
     held = RunLock(str(d), log=lambda s: None)
     with pytest.raises(TrainingError, match=f"being written by another gcil-jax process \\(pid {os.getpid()} on"):
         RunLock(str(d), log=lambda s: None)
+    # a resume of a run still compiling (no config.json yet) names the writer, not the missing file
+    rc, _, err = _call(["train", "--resume", str(d)], capsys)
+    assert rc == 1 and f"being written by another gcil-jax process (pid {os.getpid()}" in err, err
     from gcil_jax.driver import run
 
     with pytest.raises(TrainingError, match="being written"):  # train and resume alike, before anything is built
