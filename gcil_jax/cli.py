@@ -86,7 +86,8 @@ def parser() -> argparse.ArgumentParser:
         "seeds. The config resolves in layers: base defaults < the task's recipe (--recipe, default: the "
         "task's best; gcil_jax/recipes/TASK.toml) < --config FILE.toml < flags. Defaults shown below are the "
         "base values; --print-config shows the resolved config. Writes config.json, metrics.csv/.jsonl, "
-        "coverage.png and checkpoints into --out. Ctrl-C saves a checkpoint; continue with --resume DIR."))
+        "coverage.png and checkpoints into --out and locks it while running. Ctrl-C saves a checkpoint; "
+        "continue with --resume DIR."))
     r = t.add_argument_group("recipe, config file and run directory")
     r.add_argument("--recipe", default=None, metavar="NAME",
                    help="the task's recipe: tuned (default: what learns best there), paper (the authors' settings), "
@@ -98,13 +99,14 @@ def parser() -> argparse.ArgumentParser:
                    help="start afresh in an --out that holds another run, deleting its checkpoints and metrics "
                         "(without it such an --out is refused)")
     r.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the run in DIR from its last checkpoint (its config.json is used; only "
-                        "--total-steps and --devices may change)")
+                   help="continue the run in DIR from its newest intact checkpoint (its config.json is used; "
+                        "only --total-steps, --devices, --tensorboard and --no-progress may change, other flags "
+                        "must agree with it)")
     r.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
     r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
     add_config_flags(t)
 
-    e = sub.add_parser("eval", help="evaluate a run's latest checkpoint (coverage)")
+    e = sub.add_parser("eval", help="evaluate a run's newest intact checkpoint (coverage)")
     e.add_argument("run_dir", metavar="RUN_DIR")
     e.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
                    help="override the run's evaluation noise")

@@ -1,5 +1,5 @@
 """A run's program: the task, the demonstrations and the compiled functions, built from a
-config or restored from a run directory's latest checkpoint."""
+config or restored from a run directory's newest intact checkpoint."""
 from __future__ import annotations
 
 import dataclasses
