@@ -113,10 +113,11 @@ class _Fetch:
 
     # -- the scripted expert ----------------------------------------------------------
     def bounds(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """The gripper within its servo box; cubes within that box widened by 0.3 (pushed or
-        thrown off the table) down to the floor; finger opening within its joint range."""
+        """The gripper within its servo box; finger opening within its joint range; cubes below
+        the top of the gripper's reach (+0.1) and otherwise unbounded: the scene has no floor,
+        so a cube pushed or dropped off the table falls and drifts without limit."""
         grip = (GRIP0 + LO, GRIP0 + HI)
-        cube = (np.r_[GRIP0[:2] + LO[:2] - 0.3, -0.1], np.r_[GRIP0[:2] + HI[:2] + 0.3, GRIP0[2] + HI[2] + 0.1])
+        cube = (np.full(3, -np.inf), np.r_[np.full(2, np.inf), GRIP0[2] + HI[2] + 0.1])
         rel = (cube[0] - grip[1], cube[1] - grip[0])
         n = self.n_obj
         lo = np.concatenate([grip[0], *[cube[0]] * n, *[rel[0]] * n, [-0.01]]).astype(np.float32)

@@ -68,9 +68,10 @@ def verify(step_dir: str) -> str | None:
     try:
         with open(path) as f:
             files = json.load(f)["files"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        entries = [(str(rel), int(size), str(digest)) for rel, (size, digest) in files.items()]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         return f"its manifest cannot be read ({_first_line(e)})"
-    for rel, (size, digest) in files.items():
+    for rel, size, digest in entries:
         full = os.path.join(step_dir, rel)
         if not os.path.isfile(full):
             return f"{rel} is missing"

@@ -264,8 +264,8 @@ def _resume_config(a: argparse.Namespace) -> Config:
                         ("--out", a.out is not None and os.path.abspath(a.out or ".") != os.path.abspath(a.resume))):
         if given:
             raise ValueError(f"--resume continues the run in {a.resume!r} with its own config.json: drop {flag}")
-    if not os.path.isdir(a.resume):
-        raise ValueError(f"cannot resume: {a.resume!r} is not a folder")
+    if not os.path.exists(a.resume):
+        raise ValueError(f"cannot resume: {a.resume!r} does not exist")
     from gcil_jax.rundir import lock_holder
 
     holder = lock_holder(a.resume)
@@ -292,24 +292,25 @@ def _resume_config(a: argparse.Namespace) -> Config:
     return cfg
 
 
-def _check_out(out: str) -> None:
-    """A usable run directory path, checked before anything is built or compiled."""
+def _check_out(out: str, flag: str = "--out", folder: bool = True) -> None:
+    """A usable output path (a run folder, or with ``folder=False`` a file), checked before
+    anything is built or compiled."""
     if not out.strip():
-        raise ValueError("--out must name a folder, got ''")
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out!r} is a file, not a folder: give a folder for the run's files")
+        raise ValueError(f"{flag} must name a {'folder' if folder else 'file'}, got ''")
+    if folder and os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"{flag} {out!r} is a file, not a folder: give a folder for the run's files")
     parent = os.path.dirname(os.path.abspath(out))
     while not os.path.exists(parent):
         parent = os.path.dirname(parent)
     if not os.path.isdir(parent):
-        raise ValueError(f"--out {out!r} lies under {parent!r}, which is a file")
+        raise ValueError(f"{flag} {out!r} lies under {parent!r}, which is a file")
     if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
-        raise ValueError(f"--out {out!r}: {parent if not os.path.exists(out) else out!r} is not writable")
+        raise ValueError(f"{flag} {out!r}: {parent if not os.path.exists(out) else out!r} is not writable")
 
 
 def cmd_train(a) -> int:
     if a.resume is not None:
-        _check_out(a.resume)
+        _check_out(a.resume, "--resume")
         cfg, out = _resume_config(a), a.resume
     else:
         cfg = _train_config(a)
@@ -345,7 +346,7 @@ def cmd_demos(a) -> int:
         raise ValueError("; ".join(foreign))
     if os.path.isdir(a.out):
         raise ValueError(f"--out {a.out!r} is a folder; give a file name such as {os.path.join(a.out, 'demos.npz')}")
-    _check_out(os.path.dirname(os.path.abspath(a.out)))
+    _check_out(a.out, folder=False)
     from gcil_jax import envs
     from gcil_jax import demos as dm
 

@@ -210,8 +210,7 @@ def _check_within(key: str, v: np.ndarray, upto: np.ndarray | None, limits, task
     if bad.any():
         i = np.argwhere(bad)[0]
         raise DemoFileError(f"demo key {key!r} contains NaN or inf ({_at(where[i[0]], i[1])})")
-    tol = 1e-4 * (1 + np.maximum(np.abs(lo), np.abs(hi)))
-    out = (x < lo - tol) | (x > hi + tol)
+    out = (x < lo - 1e-4 * (1 + np.abs(lo))) | (x > hi + 1e-4 * (1 + np.abs(hi)))  # a bound may be infinite
     if out.any():
         i = np.argwhere(out)[0]
         d = i[1]

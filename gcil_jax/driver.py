@@ -155,12 +155,12 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         if not resume and old_run and not overwrite:
             raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
                                 "replace it with --overwrite, or give another --out")
-        return _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when)
+        return _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when, overwrite)
     finally:
         lock.release()
 
 
-def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when) -> RunResult:
+def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when, overwrite) -> RunResult:
     # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
     # all come before anything in ``out`` is deleted or rewritten
     ckpt_dir = os.path.join(out, "checkpoints")
@@ -195,7 +195,10 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
             f"{cfg.updates_per_cycle} updates, {cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
             f"on {n_dev} device{'s' if n_dev > 1 else ''})")
         if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
-            remove_run_files(out)
+            if overwrite:
+                remove_run_files(out)
+            else:  # no run here (else it was refused): only stale metrics of an attempt that saved nothing
+                remove_run_files(out, ("metrics.jsonl", "metrics.csv"))
             mgr = ckpt.manager(ckpt_dir)
         with open(os.path.join(out, "config.json"), "w") as f:
             f.write(cfg.to_json())
@@ -235,8 +238,8 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
             ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
                       {"iteration": it, "chunk": ch, "elapsed": elapsed(), "devices": n_dev, "rows": rows, **extra},
                       seeds=cfg.seeds)
-        except ckpt.NonFiniteState as e:
-            raise TrainingError(_diverged(out, str(e), it, saved)) from None
+        except ckpt.NonFiniteState as e:  # ch > 0: iteration it + 1 was in progress
+            raise TrainingError(_diverged(out, str(e), it + (ch > 0), saved)) from None
         saved = (it, it * cfg.chunks_per_iter + ch)
 
     try:

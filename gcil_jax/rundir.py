@@ -102,9 +102,9 @@ def _write_csv(out: str, rows: list[dict]) -> None:
     _replace(path, write)
 
 
-def remove_run_files(out: str) -> None:
+def remove_run_files(out: str, names: tuple[str, ...] = RUN_FILES) -> None:
     """Everything an earlier run wrote into ``out`` (``--overwrite``), nothing else."""
-    for name in RUN_FILES:
+    for name in names:
         p = os.path.join(out, name)
         if os.path.isdir(p) and not os.path.islink(p):
             shutil.rmtree(p)
@@ -123,16 +123,24 @@ class RunLock:
         self.path = os.path.join(out, self.NAME)
         self.fd = None
         self.created_dir = not os.path.isdir(out)
-        os.makedirs(out, exist_ok=True)
         import fcntl
 
+        tries = 0
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            tries += 1
+            os.makedirs(out, exist_ok=True)  # again: a refused run may have just removed the folder it made
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except FileNotFoundError:
+                continue
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 holder = _read_holder(fd)
                 os.close(fd)
+                if tries < 5:  # a reader's brief probe (lock_holder) also blocks: look again
+                    time.sleep(0.05)
+                    continue
                 raise TrainingError(f"{out!r} is being written by another gcil-jax process ({holder}): wait for "
                                     "it to finish or stop it, or give another --out") from None
             try:

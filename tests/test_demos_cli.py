@@ -147,7 +147,7 @@ def test_cli_errors_are_one_line(tmp_path):
     r = _cli("eval", str(tmp_path / "missing"))
     assert r.returncode == 1 and "not a run directory" in r.stderr
     r = _cli("train", "--resume", str(tmp_path / "missing"))
-    assert r.returncode == 1 and "is not a folder" in r.stderr
+    assert r.returncode == 1 and "does not exist" in r.stderr
 
 
 def test_more_cli_errors_are_one_line(tmp_path, capsys):

@@ -195,6 +195,9 @@ def test_a_damaged_checkpoint_falls_back_to_the_intact_one(trained, tmp_path, ho
     shutil.copytree(src, d)
     _damage(d / "checkpoints" / "4", how)
     assert ckpt.verify(str(d / "checkpoints" / "4")) is not None and ckpt.verify(str(d / "checkpoints" / "2")) is None
+    if how == "flip":  # a manifest of the wrong shape is damage too, not a crash
+        (d / "checkpoints" / "4" / ckpt.MANIFEST).write_text('{"files": {"x": 5}}')
+        assert "manifest cannot be read" in ckpt.verify(str(d / "checkpoints" / "4"))
     warnings = []
     res = evaluate_run(str(d), log=warnings.append)
     assert res["step"] == 2 and res["iteration"] == 1
@@ -261,6 +264,14 @@ def test_overwrite_removes_everything_the_old_run_wrote(trained, tmp_path):
     run(CFG, str(d), max_iters=1, overwrite=True, progress=False, plot=False, log=lambda s: None)
     assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "metrics.csv", "metrics.jsonl", "notes.txt"]
     assert sorted(os.listdir(d / "checkpoints")) == ["2"]
+    # without --overwrite (a folder holding no run) nothing but stale metrics is removed
+    fresh = tmp_path / "fresh"
+    (fresh / "tb").mkdir(parents=True)
+    (fresh / "tb" / "other_runs_events").write_text("theirs")
+    (fresh / "metrics.jsonl").write_text("stale\n")
+    run(CFG, str(fresh), max_iters=1, progress=False, plot=False, log=lambda s: None)
+    assert (fresh / "tb" / "other_runs_events").read_text() == "theirs"
+    assert len((fresh / "metrics.jsonl").read_text().splitlines()) == 1
 
 
 def test_a_full_disk_is_one_line(tmp_path):
