@@ -114,7 +114,7 @@ def _n_iters(cfg: Config) -> int:
 
 def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     """Train ``cfg`` into ``run_dir``: skipped when complete, resumed when a checkpoint exists."""
-    from gcil_jax.checkpoint import latest_step, manager
+    from gcil_jax.checkpoint import saved_steps
     from gcil_jax.driver import run
 
     n_iters = _n_iters(cfg)
@@ -123,8 +123,7 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
     if rows and rows[-1]["iteration"] >= n_iters:
         log(f"  {os.path.relpath(run_dir)}: complete, reused")
         return rows
-    resume = same and os.path.isdir(os.path.join(run_dir, "checkpoints")) and \
-        latest_step(manager(os.path.join(run_dir, "checkpoints"))) is not None
+    resume = same and bool(saved_steps(os.path.join(run_dir, "checkpoints")))
     res = run(cfg, run_dir, resume=resume, progress=False, plot=True, log=lambda s: None, overwrite=True)
     if res.status != "done":
         raise KeyboardInterrupt(f"{run_dir} interrupted")

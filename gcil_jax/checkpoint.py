@@ -111,8 +111,12 @@ def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds:
                               f"{_first_line(e)}") from None
 
 
-def latest_step(mgr: ocp.CheckpointManager) -> int | None:
-    return mgr.latest_step()
+def saved_steps(directory: str) -> list[int]:
+    """The step folders in a checkpoint directory, oldest first (none if it does not exist);
+    read from the folder names, without creating a manager (or the directory)."""
+    if not os.path.isdir(directory):
+        return []
+    return sorted(int(n) for n in os.listdir(directory) if n.isdigit())
 
 
 def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,

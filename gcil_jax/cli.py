@@ -299,6 +299,8 @@ def _check_out(out: str, flag: str = "--out", folder: bool = True) -> None:
         raise ValueError(f"{flag} must name a {'folder' if folder else 'file'}, got ''")
     if folder and os.path.exists(out) and not os.path.isdir(out):
         raise ValueError(f"{flag} {out!r} is a file, not a folder: give a folder for the run's files")
+    if not folder and os.path.isdir(out):
+        raise ValueError(f"{flag} {out!r} is a folder; give a file name such as {os.path.join(out, 'demos.npz')}")
     parent = os.path.dirname(os.path.abspath(out))
     while not os.path.exists(parent):
         parent = os.path.dirname(parent)
@@ -344,8 +346,6 @@ def cmd_demos(a) -> int:
     foreign = foreign_options(a.env, given)
     if foreign:
         raise ValueError("; ".join(foreign))
-    if os.path.isdir(a.out):
-        raise ValueError(f"--out {a.out!r} is a folder; give a file name such as {os.path.join(a.out, 'demos.npz')}")
     _check_out(a.out, folder=False)
     from gcil_jax import envs
     from gcil_jax import demos as dm

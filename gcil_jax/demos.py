@@ -204,18 +204,16 @@ def _check_within(key: str, v: np.ndarray, upto: np.ndarray | None, limits, task
     """Finite values within the task's bounds, up to each episode's length (padding unchecked)."""
     lo, hi = limits
     valid = np.ones(v.shape[:1], bool) if upto is None else np.arange(v.shape[1])[None, :] < upto[:, None]
-    x = v[valid]  # (m, dim)
-    where = np.argwhere(valid)
+    x = v[valid]  # (m, dim): the valid rows, in order
     bad = ~np.isfinite(x)
     if bad.any():
-        i = np.argwhere(bad)[0]
-        raise DemoFileError(f"demo key {key!r} contains NaN or inf ({_at(where[i[0]], i[1])})")
+        i, d = np.argwhere(bad)[0]
+        raise DemoFileError(f"demo key {key!r} contains NaN or inf ({_at(np.argwhere(valid)[i], d)})")
     out = (x < lo - 1e-4 * (1 + np.abs(lo))) | (x > hi + 1e-4 * (1 + np.abs(hi)))  # a bound may be infinite
     if out.any():
-        i = np.argwhere(out)[0]
-        d = i[1]
-        raise DemoFileError(f"demo key {key!r} has {x[i[0], d]:.6g} at {_at(where[i[0]], d)}, outside {task}'s bounds "
-                            f"[{lo[d]:.6g}, {hi[d]:.6g}] for that dimension")
+        i, d = np.argwhere(out)[0]
+        raise DemoFileError(f"demo key {key!r} has {x[i, d]:.6g} at {_at(np.argwhere(valid)[i], d)}, outside "
+                            f"{task}'s bounds [{lo[d]:.6g}, {hi[d]:.6g}] for that dimension")
 
 
 def _at(idx, dim) -> str:

@@ -69,8 +69,6 @@ def _resume(cfg: Config, out: str, mgr, learner, n_dev: int, log):
     """The learner, checkpoint meta and metrics rows a resumed run continues from: the newest
     intact checkpoint (damaged newer steps are moved to ``damaged_checkpoints/``); the metrics
     log is cut back to that checkpoint's iteration (or rebuilt from the rows it carries)."""
-    if ckpt.latest_step(mgr) is None:
-        raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
     learner, meta, step, damaged = ckpt.restore_intact(mgr, learner, seeds=cfg.seeds, log=log)
     meta["step"] = step
     if damaged:
@@ -150,7 +148,7 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
         if resume and not os.path.exists(cfg_path):
             raise TrainingError(f"cannot resume: {out!r} has no config.json")
-        if resume and not (os.path.isdir(ckpt_dir) and any(n.isdigit() for n in os.listdir(ckpt_dir))):
+        if resume and not ckpt.saved_steps(ckpt_dir):
             raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
         if not resume and old_run and not overwrite:
             raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
@@ -167,9 +165,9 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
     env = make_env(cfg)
     check_buffer_fits(cfg, env)
     full_iters = budget.n_iters(cfg, env)
-    if max(full_iters * budget.steps_per_iter(cfg, env), budget.total_updates(cfg, env)) >= 2**31:
-        raise TrainingError(f"{full_iters:,} iterations of {budget.steps_per_iter(cfg, env):,} env steps and "
-                            f"{budget.total_updates(cfg, env):,} updates overflow the 32-bit step counters: lower "
+    steps, updates = full_iters * budget.steps_per_iter(cfg, env), budget.total_updates(cfg, env)
+    if max(steps, updates) >= 2**31:
+        raise TrainingError(f"{steps:,} env steps and {updates:,} updates overflow the 32-bit step counters: lower "
                             "--total-steps or --updates-per-cycle")
     env, demos, fns = build(cfg, env)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)

@@ -84,7 +84,7 @@ def restore_run(run_dir: str, log=_warn, **overrides):
     and left in place)."""
     cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
     ckpt_dir = os.path.join(run_dir, "checkpoints")
-    if not os.path.isdir(ckpt_dir) or not any(n.isdigit() for n in os.listdir(ckpt_dir)):
+    if not ckpt.saved_steps(ckpt_dir):
         raise TrainingError(f"{run_dir!r} holds no checkpoint")
     env, demos, fns = build(cfg)
     mgr = ckpt.manager(ckpt_dir)
