@@ -7,8 +7,8 @@ goals already met at the start, how often the cube moved (> 3 cm) or was lifted 
 closest gripper-cube distance.  Policies: our scripted expert (``envs/fetch.py``, fed gym's
 first 10 observation dims, which are ours), the expert under the training exploration
 (uniform random action with probability 0.3, else Gaussian noise 0.15), under the paper's
-sub-optimal expert (0.4, 0.2), and uniform random actions.  Needs ``gymnasium-robotics``
-(not a dependency of gcil-jax: ``pip install gymnasium-robotics``).
+sub-optimal expert (0.4, 0.2), and uniform random actions.  Both simulate gymnasium-robotics' robot model; ``tests/test_fetch_gym_oracle.py`` checks
+step by step that they are the same simulation.
 """
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ POLICIES = {"expert": (0.0, 0.0, True), "explore(0.3,0.15)": (0.3, 0.15, True),
             "subopt(0.4,0.2)": (0.4, 0.2, True), "random": (0.0, 0.0, False)}
 
 
-def _gym_env():
+def gym_fetch_env(max_episode_steps: int = 100):
+    """gymnasium-robotics' ``FetchPickAndPlace-v4``, unwrapped (its helpers patched for MuJoCo >= 4)."""
     try:
         import gymnasium as gym
         import gymnasium_robotics
@@ -38,7 +39,7 @@ def _gym_env():
     shim.mjtJoint = ints
     mujoco_utils.mujoco = shim
     gym.register_envs(gymnasium_robotics)
-    return gym.make("FetchPickAndPlace-v4", max_episode_steps=100).unwrapped
+    return gym.make("FetchPickAndPlace-v4", max_episode_steps=max_episode_steps).unwrapped
 
 
 def _stats(cube, grip, goal, first):
@@ -99,7 +100,7 @@ def main(argv=None) -> int:
     from gcil_jax.envs import make
 
     ours = make("fetch_pick_and_place")
-    gym_env = _gym_env()
+    gym_env = gym_fetch_env()
     jexpert = jax.jit(ours.expert_action)
     expert = lambda o, g: np.asarray(jexpert(jnp.asarray(o, jnp.float32), jnp.asarray(g, jnp.float32)))
     rng = np.random.default_rng(a.seed)

@@ -54,6 +54,14 @@ class Config:
     pusher_dynamics: str = opt("authors", "task", "block_pusher: authors = fitted to the authors' simulation (the block "
                                "creeps ~0.057 per full push); light = agent mass 1, block damping 20 (~0.10 per push)",
                                choices=PUSHER_DYNAMICS, only="block_pusher")
+    stack_goal: str = opt("in_place", "task", "fetch_stack_two: in_place = cube 0's goal is its start position and "
+                          "cube 1's is stack-height above it (the authors' launcher); random = cube 0's goal is a "
+                          "random spot on the table", choices=("in_place", "random"), only="fetch_stack_two")
+    stack_height: float = opt(0.025, "task", "fetch_stack_two: cube 1's goal height above cube 0's (the authors' "
+                              "0.025; a real stack of 5 cm cubes: 0.05)", lo=0.0, hi=0.2, only="fetch_stack_two")
+    arm_collisions: str = opt("auto", "task", "Fetch tasks: on = the arm's meshes collide as in gymnasium-robotics; "
+                              "off = only the gripper, fingers, table and cubes; auto = on with C MuJoCo, off on MJX",
+                              choices=("auto", "on", "off"), only=("fetch_pick_and_place", "fetch_stack_two"))
     physics: str = opt("auto", "task", "MuJoCo tasks: mjx = MJX on the JAX device; mujoco = C MuJoCo called from the "
                        "jitted loop; auto = mujoco on a CPU, mjx on an accelerator", choices=PHYSICS, only=TASKS[1:])
     # ---------------------------------------------------------------- method
@@ -117,8 +125,11 @@ class Config:
     demos: str | None = opt(None, "demos", "demonstration .npz (gcil-jax demos); builtin = n-demos episodes of the "
                             "built-in scripted expert, generated on the fly", none="builtin")
     n_demos: int = opt(20, "demos", "number of built-in demos", lo=1)
-    demo_seed: int = opt(0, "demos", "goal-sampling seed of the built-in demos (independent of the training seeds)",
+    demo_seed: int = opt(0, "demos", "goal-sampling seed of the built-in demos (see demo-seeding)",
                          lo=0, hi=2**30)
+    demo_seeding: str = opt("per_seed", "demos", "built-in demos: per_seed = training seed s gets its own set, drawn "
+                            "with seed demo-seed + s (the authors drew fresh demos in every run); shared = one set, "
+                            "drawn with demo-seed, for every seed", choices=("per_seed", "shared"))
     demo_eps: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: probability of a uniform random "
                           "action", lo=0.0, hi=1.0)
     demo_sigma: float = opt(0.0, "demos", "built-in demos from a sub-optimal expert: Gaussian action noise std", lo=0.0)
@@ -322,7 +333,8 @@ def coerce(name: str, v):
 ADDED: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": None, "expert_replay": False,
                          "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
                          "goal_norm": "achieved", "full_episodes": False, "pusher_dynamics": "light",
-                         "sample_window": 0}
+                         "sample_window": 0, "demo_seeding": "shared", "stack_goal": "random", "stack_height": 0.05,
+                         "arm_collisions": "auto"}
 # Options that were removed, with the value at which they had no effect.
 REMOVED: dict[str, Any] = {"twin_q": False, "target_noise": 0.0, "action_l2": 0.0, "disc_norm": False,
                            "polyak_per_update": False, "delta_anneal": 1.0}
@@ -356,7 +368,10 @@ def upgrade(d: dict[str, Any], *, strict: bool = False) -> dict[str, Any]:
         d.pop(k, None)
     if "lr_decay" in on:
         d["lr_decay"] = "linear"  # readable; strict loading refused it above
-    return {**{k: v for k, v in ADDED.items() if k not in d}, **d}
+    env = d.get("env", FIELDS["env"].default)
+    only = lambda k: FIELDS[k].metadata["only"]  # noqa: E731  (another task's option keeps the default)
+    added = {k: v if not only(k) or env in only(k) else FIELDS[k].default for k, v in ADDED.items()}
+    return {**{k: v for k, v in added.items() if k not in d}, **d}
 
 
 def make_env(cfg: "Config"):
@@ -369,6 +384,8 @@ def make_env(cfg: "Config"):
             kw[{"pusher_dynamics": "dynamics"}.get(f.name, f.name)] = getattr(cfg, f.name)
     if "physics" in kw:
         kw["physics"] = None if cfg.physics == "auto" else cfg.physics
+    if "arm_collisions" in kw:
+        kw["arm_collisions"] = {"auto": None, "on": True, "off": False}[cfg.arm_collisions]
     return make(cfg.env, **kw)
 
 

@@ -96,11 +96,14 @@ def noisy_expert(env: GoalEnv, eps: float = 0.0, sigma: float = 0.0):
     return policy
 
 
+def draw(env: GoalEnv, n: int, key: jax.Array, eps: float = 0.0, sigma: float = 0.0) -> Episodes:
+    """``n`` expert demonstrations towards goals from the env's goal sampler (jittable)."""
+    return collect_episodes(env, noisy_expert(env, eps, sigma), key, n)[0]
+
+
 def generate(env: GoalEnv, n: int, seed: int = 0, eps: float = 0.0, sigma: float = 0.0) -> Episodes:
     """``n`` expert demonstrations towards goals from the env's goal sampler."""
-    fn = jax.jit(lambda k: collect_episodes(env, noisy_expert(env, eps, sigma), k, n))
-    eps_, _ = fn(jax.random.PRNGKey(seed))
-    return eps_
+    return jax.jit(lambda k: draw(env, n, k, eps, sigma))(jax.random.PRNGKey(seed))
 
 
 def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True) -> None:

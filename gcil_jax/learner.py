@@ -93,8 +93,10 @@ def act(nets: Nets, learner: Learner, obs, goal):
     return nets.actor(learner.actor, o, g)
 
 
-def make_init(cfg: Config, env: GoalEnv, m: Model, demos: rb.Episodes | None) -> Callable[[jax.Array], Learner]:
-    """``init(seed) -> Learner`` for one seed."""
+def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callable | None"
+              ) -> Callable[[jax.Array], Learner]:
+    """``init(seed) -> Learner`` for one seed; ``demos`` are the demonstrations, or a jittable
+    ``seed -> demos`` where each seed has its own."""
     od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
     capacity = buffer_capacity(cfg, env) if cfg.uses_env else 1
 
@@ -107,7 +109,8 @@ def make_init(cfg: Config, env: GoalEnv, m: Model, demos: rb.Episodes | None) ->
         critic = m.critic.init(kc, o, g, a)["params"]
         disc = m.disc.init(kd, disc_features(cfg.disc_input, o, a, o, g))["params"]
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # noqa: E731  (own buffers: donation-safe)
-        expert = rb.from_episodes(demos) if demos is not None else rb.init(1, T, od, gd, ad)
+        ex = demos(seed) if callable(demos) else demos
+        expert = rb.from_episodes(ex) if ex is not None else rb.init(1, T, od, gd, ad)
         norm = Normalizer.create(od, gd)
         if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations
             valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]

@@ -20,7 +20,23 @@ from gcil_jax.rundir import TrainingError, load_run_config
 from gcil_jax.train import make_train
 
 
-def load_demos(cfg: Config, env):
+def per_seed_demos(cfg: Config) -> bool:
+    """Whether every training seed draws its own built-in demos."""
+    return cfg.uses_demos and not cfg.demos and cfg.demo_seeding == "per_seed"
+
+
+def builtin_demos(cfg: Config, env):
+    """``seed -> demos`` (jittable): the built-in demos training seed ``seed`` learns from."""
+    def draw(seed):
+        key = jax.random.PRNGKey(cfg.demo_seed + (seed if cfg.demo_seeding == "per_seed" else 0))
+        demos = dm.draw(env, cfg.n_demos, key, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
+        return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
+
+    return draw
+
+
+def load_demos(cfg: Config, env, seed: int | None = None):
+    """The demos of a run (of training seed ``seed``, default the first, where each seed has its own)."""
     if not cfg.uses_demos:
         return None
     if cfg.demos:
@@ -28,14 +44,15 @@ def load_demos(cfg: Config, env):
                          what=f"--algo {cfg.algo}" + (f" --disc-input {cfg.disc_input}" if cfg.uses_disc else "")
                          + (" --expert-replay" if cfg.expert_replay_on else ""))
         return dm.sampled_part(eps, False, cfg.sample_window)
-    demos = dm.generate(env, cfg.n_demos, seed=cfg.demo_seed, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
-    return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
+    return jax.jit(builtin_demos(cfg, env))(cfg.seed if seed is None else seed)
 
 
 def build(cfg: Config, env=None):
+    """``(env, demos, fns)``; ``demos`` are the first seed's where each seed draws its own
+    (the compiled init draws every seed's inside)."""
     env = make_env(cfg) if env is None else env
     demos = load_demos(cfg, env)
-    fns = make_train(cfg, env, demos)
+    fns = make_train(cfg, env, builtin_demos(cfg, env) if per_seed_demos(cfg) else demos)
     return env, demos, fns
 
 

@@ -54,8 +54,9 @@ class TrainFns(NamedTuple):
     nets: Nets
 
 
-def make_train(cfg: Config, env: GoalEnv, demos: rb.Episodes | None) -> TrainFns:
-    """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted)."""
+def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None") -> TrainFns:
+    """Build the pure init / chunk / evaluate functions for ``cfg`` (all jitted); ``demos``: the
+    demonstrations, or a jittable ``seed -> demos`` where each seed draws its own."""
     cfg.validate()
     if cfg.uses_demos and demos is None:
         raise ValueError(f"algo {cfg.algo!r} needs demonstrations")

@@ -50,7 +50,7 @@ def test_callback_batches_nested_vmap_like_a_flat_loop(bp):
     q2, v2 = jax.jit(jax.vmap(jax.vmap(bp.physics.step)))(q, v, u)
     for i in range(2):
         for j in range(3):
-            qi, vi = bp.physics.step_numpy(np.asarray(q[i, j]), np.asarray(v[i, j]), np.asarray(u[i, j]))
+            qi, vi, _ = bp.physics.step_numpy(np.asarray(q[i, j]), np.asarray(v[i, j]), np.asarray(u[i, j]))
             np.testing.assert_allclose(np.asarray(q2[i, j]), qi, rtol=1e-6, atol=1e-7)
             np.testing.assert_allclose(np.asarray(v2[i, j]), vi, rtol=1e-6, atol=1e-7)
 

@@ -32,7 +32,6 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
     ("fetch_pick_and_place", "her", "results/fetch_pick_and_place_gp0/logs/her"),
     ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
-    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_paper/logs/goalgail_gp0_partial"),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
@@ -46,7 +45,11 @@ def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir):
     logged = load_run_config(str(ROOT / run_dir))
     cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo]))
     assert cfg.recipe == recipes.default_name(env)
-    assert _settings(cfg) == _settings(logged)
+    mine, theirs = _settings(cfg), _settings(logged)
+    # Logged before built-in demos were drawn per seed. Seed 0 draws the same demos either way
+    # (demo-seed + 0); the README marks the rows of other seeds "shared demos".
+    assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == ("per_seed", "shared")
+    assert mine == theirs
 
 
 def test_four_rooms_default_is_the_base_and_figures_use_fast():

@@ -1,37 +1,37 @@
-<!-- fetch_pick_and_place (gcil-jax).  One cube to a goal on or above the table.
-     Geometry of the standard Fetch tasks (table top at z = 0.4, 5 cm cubes, gripper start
-     (1.3419, 0.7491, 0.5347)); the arm is replaced by its end effector: a two-finger
-     gripper on three slide joints tracked by stiff position servos (in the standard task
-     a mocap weld drives the same end effector and the arm joints only follow it).
-     Written for gcil-jax; runs unchanged on MJX and on C MuJoCo. -->
-<mujoco model="fetch_pick_and_place">
-  <option timestep="0.002" integrator="implicitfast"/>
+<!-- Fetch Pick & Place: gymnasium-robotics' scene (envs/assets/fetch/pick_and_place.xml there),
+     including their shared.xml and robot.xml, with their meshes, loaded from the installed package.
+     Added here: the solver's warm start is off (so a step is a function of (qpos, qvel, control)
+     alone) and sensors that read the gripper and the cube, which the task observes. -->
+<mujoco>
+  <compiler angle="radian" coordinate="local"/>
+  <option timestep="0.002">
+    <flag warmstart="disable"/>
+  </option>
+  <include file="shared.xml"/>
   <worldbody>
-    <geom name="table" type="box" size="0.25 0.35 0.2" pos="1.3 0.75 0.2"/>
-    <body name="gripper" pos="1.3419 0.7491 0.5347" gravcomp="1">
-      <joint name="grip_x" type="slide" axis="1 0 0" damping="1"/>
-      <joint name="grip_y" type="slide" axis="0 1 0" damping="1"/>
-      <joint name="grip_z" type="slide" axis="0 0 1" damping="1"/>
-      <geom name="palm" type="box" size="0.02 0.065 0.01" pos="0 0 0.045" mass="1" contype="1" conaffinity="1"/>
-      <body name="finger_l" gravcomp="1">
-        <joint name="finger_l" type="slide" axis="0 1 0" range="0 0.05" damping="1"/>
-        <geom name="finger_l" type="box" size="0.01 0.006 0.035" pos="0 0.006 0.005" mass="0.1" friction="1.5 0.01 0.001"/>
-      </body>
-      <body name="finger_r" gravcomp="1">
-        <joint name="finger_r" type="slide" axis="0 -1 0" range="0 0.05" damping="1"/>
-        <geom name="finger_r" type="box" size="0.01 0.006 0.035" pos="0 -0.006 0.005" mass="0.1" friction="1.5 0.01 0.001"/>
-      </body>
+    <geom name="floor0" pos="0.8 0.75 0" size="0.85 0.7 1" type="plane" condim="3" material="floor_mat"/>
+    <body name="floor0" pos="0.8 0.75 0">
+      <site name="target0" pos="0 0 0.5" size="0.02 0.02 0.02" rgba="1 0 0 1" type="sphere"/>
     </body>
-    <body name="object0" pos="1.25 0.75 0.425">
-      <freejoint name="object0"/>
-      <geom name="object0" type="box" size="0.025 0.025 0.025" mass="0.2" friction="1.5 0.01 0.001"/>
+    <include file="robot.xml"/>
+    <body pos="1.3 0.75 0.2" name="table0">
+      <geom size="0.25 0.35 0.2" type="box" mass="2000" material="table_mat"/>
     </body>
+    <body name="object0" pos="0.025 0.025 0.025">
+      <joint name="object0:joint" type="free" damping="0.01"/>
+      <geom size="0.025 0.025 0.025" type="box" condim="3" name="object0" material="block_mat" mass="2"/>
+      <site name="object0" pos="0 0 0" size="0.02 0.02 0.02" rgba="1 0 0 1" type="sphere"/>
+    </body>
+    <light directional="true" ambient="0.2 0.2 0.2" diffuse="0.8 0.8 0.8" specular="0.3 0.3 0.3" castshadow="false" pos="0 0 4" dir="0 0 -1" name="light0"/>
   </worldbody>
   <actuator>
-    <position name="servo_x" joint="grip_x" kp="3000" kv="110" ctrllimited="false"/>
-    <position name="servo_y" joint="grip_y" kp="3000" kv="110" ctrllimited="false"/>
-    <position name="servo_z" joint="grip_z" kp="3000" kv="110" ctrllimited="false"/>
-    <position name="servo_l" joint="finger_l" kp="400" kv="8" ctrllimited="false"/>
-    <position name="servo_r" joint="finger_r" kp="400" kv="8" ctrllimited="false"/>
+    <position ctrllimited="true" ctrlrange="0 0.2" joint="robot0:l_gripper_finger_joint" kp="30000" name="robot0:l_gripper_finger_joint" user="1"/>
+    <position ctrllimited="true" ctrlrange="0 0.2" joint="robot0:r_gripper_finger_joint" kp="30000" name="robot0:r_gripper_finger_joint" user="1"/>
   </actuator>
+  <sensor>
+    <framepos name="grip" objtype="site" objname="robot0:grip"/>
+    <framepos name="gripper_link_pos" objtype="xbody" objname="robot0:gripper_link"/>
+    <framequat name="gripper_link_quat" objtype="xbody" objname="robot0:gripper_link"/>
+    <framepos name="object0" objtype="site" objname="object0"/>
+  </sensor>
 </mujoco>
