@@ -274,6 +274,7 @@ class FetchPickAndPlace(_Fetch):
     # The authors' evaluation (and sampling) stopped at gym's 50-step TimeLimit for
     # FetchPickAndPlace-v1: runs also log `coverage_50`, success within the first 50 steps.
     authors_eval_steps = 50
+    stored_success = "time_limit"  # what the authors' GAIL read back as success (REFERENCE.md)
 
     def sample_goal(self, key: jax.Array) -> jax.Array:
         k1, k2, k3 = jax.random.split(key, 3)
@@ -291,6 +292,7 @@ class FetchStackTwo(_Fetch):
     goal_dim = 6
     horizon = 150
     success_dist = 0.08
+    stored_success = "none"
 
     def __init__(self, physics: str | None = None, arm_collisions: bool | None = None,
                  stack_goal: str = "in_place", stack_height: float = 0.025):

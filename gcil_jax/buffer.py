@@ -37,6 +37,7 @@ class Transition(NamedTuple):
     next_ag: jax.Array
     goal: jax.Array
     relabeled: jax.Array
+    t: jax.Array | None = None  # the step within its episode (what the authors' stored flags depended on)
 
 
 @struct.dataclass
@@ -129,4 +130,5 @@ def sample(buf: EpisodeBuffer, key: jax.Array, batch_size: int, relabel_p: float
         next_ag=buf.ag[ep, t + 1],
         goal=jnp.where(relabel[:, None], buf.ag[ep, fut], buf.goal[ep]),
         relabeled=relabel,
+        t=t,
     )

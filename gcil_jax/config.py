@@ -73,8 +73,10 @@ class Config:
     delta: float = opt(0.3, "method", "weight of the discriminator reward", lo=0.0, hi=1.0)
     train_success: str = opt("threshold", "method", "training success (indicator reward, termination) of a sampled "
                              "transition: threshold = the task's test; exact = only goal == next achieved goal, the "
-                             "paper's 1[s' == g]; evaluation always uses the task's test",
-                             choices=("threshold", "exact"))
+                             "paper's 1[s' == g] (the authors' HER runs); stored = the flag the episode recorded "
+                             "for its own goal, none for a relabeled goal (the authors' GAIL: on Pick & Place gym's "
+                             "50-step time limit, on Stack Two none); evaluation always uses the task's test",
+                             choices=("threshold", "exact", "stored"))
     expert_replay: bool = opt(False, "method", "expert transitions (relabeled) join every critic and actor-Q batch, as "
                               "Algorithm 1 and the authors' code do; needs expert actions; methods with an "
                               "environment and demos only")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Callable, NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from gcil_jax.envs.base import GoalEnv
@@ -40,6 +41,8 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
     def fn(disc_params, batch: rb.Transition):
         if cfg.train_success == "exact":
             success = jnp.all(jnp.abs(batch.next_ag - batch.goal) < 1e-6, axis=-1).astype(jnp.float32)
+        elif cfg.train_success == "stored":
+            success = stored_success(env, batch).astype(jnp.float32)
         else:
             success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
         reward = w_task * success
@@ -49,3 +52,18 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
         return reward, success
 
     return Reward(fn, lo, hi)
+
+
+def stored_success(env, batch: rb.Transition) -> jax.Array:
+    """The success flag the authors' episodes stored for their own goal, which their GAIL (no
+    relabeling) read back instead of recomputing it: the task's test on most tasks; on Pick &
+    Place gym's 50-step TimeLimit flag (set on the 50th step, success or not); none on Stack
+    Two.  A relabeled sample has no stored flag."""
+    kind = getattr(env, "stored_success", "task")
+    if kind == "time_limit":
+        flag = batch.t + 1 == env.authors_eval_steps
+    elif kind == "none":
+        flag = jnp.zeros(batch.goal.shape[:-1], bool)
+    else:
+        flag = env.is_success(batch.next_ag, batch.goal)
+    return flag & ~batch.relabeled

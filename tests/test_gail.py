@@ -254,3 +254,28 @@ def test_capped_reward_mix_gives_successes_target_zero(env, demos):
     assert 0.2 < succ.mean() < 1.0
     assert (y_c[succ] == 0.0).all() and (y_o[succ] < 0.0).all()  # original: delta log D < 0
     np.testing.assert_allclose(y_c[~succ], y_o[~succ], atol=1e-6)
+
+
+def test_stored_success_flags_are_the_authors():
+    """--train-success stored (the authors' GAIL): the task's test on the episode's own goal,
+    gym's 50-step time-limit flag on Pick & Place, nothing on Stack Two, never for a relabeled goal."""
+    from gcil_jax import envs as envs_
+    from gcil_jax.rewards import stored_success
+
+    n, t = 6, jnp.array([0, 48, 49, 49, 10, 99])
+    relabeled = jnp.array([False, False, False, True, False, False])
+
+    def batch(env, next_ag, goal):
+        z = jnp.zeros((n, env.obs_dim))
+        return rb.Transition(obs=z, action=jnp.zeros((n, env.act_dim)), next_obs=z, ag=next_ag, next_ag=next_ag,
+                              goal=goal, relabeled=relabeled, t=t)
+
+    pnp = envs_.make("fetch_pick_and_place", physics="mujoco")
+    g = jnp.zeros((n, 3))
+    at_goal = stored_success(pnp, batch(pnp, g, g))  # every cube at its goal: only the 50th step counts
+    assert at_goal.tolist() == [False, False, True, False, False, False]
+    stack = envs_.make("fetch_stack_two", physics="mujoco")
+    assert not stored_success(stack, batch(stack, jnp.zeros((n, 6)), jnp.zeros((n, 6)))).any()
+    fr = envs_.make("four_rooms")
+    near = jnp.zeros((n, 2)).at[4].set(5.0)  # one far from its goal
+    assert stored_success(fr, batch(fr, near, jnp.zeros((n, 2)))).tolist() == [True, True, True, False, False, True]
