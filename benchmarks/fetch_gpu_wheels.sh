@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Download (here, where pip reaches an index) the wheels the GPU image lacks, into .whl/
-# (ignored by git; carried by the device tool): MuJoCo, MJX and what they need beyond the
+# (ignored by git; carried by the device tool): MuJoCo, MJX, the Fetch robot model and what they need beyond the
 # image's packages.  Python 3.12, x86_64, as on the device machines (device README).
 set -eu
 grep -qx '/.whl/' .git/info/exclude 2>/dev/null || echo /.whl/ >> .git/info/exclude
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
   --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
   --platform manylinux2014_x86_64 --platform manylinux1_x86_64 -d .whl \
-  mujoco==4.1.0 mujoco-core==4.1.0 mujoco-studio==4.1.0 mujoco-mjx==4.1.0 glfw pyopengl trimesh tensorboardX
+  mujoco==4.1.0 mujoco-core==4.1.0 mujoco-studio==4.1.0 mujoco-mjx==4.1.0 glfw pyopengl trimesh tensorboardX \
+  gymnasium-robotics==1.4.2  # the Fetch tasks read its robot model (installed without its dependencies)
 du -sh .whl
