@@ -101,6 +101,7 @@ def load_scene(name: str, arm_collisions: bool = True) -> mujoco.MjModel:
 
 
 class _Fetch:
+    VERSION_NOTE = " (version 2: gymnasium-robotics' Fetch robot; version 1 was a reduced end effector)"
     n_obj: int
     horizon: int
     gamma = 0.98

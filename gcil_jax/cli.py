@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from gcil_jax.config import FIELDS, PUSHER_DYNAMICS, SECTIONS, TASKS, Config, field_kind, flag_name, parse_value
+from gcil_jax.config import FIELDS, SECTIONS, TASKS, Config, field_kind, flag_name, parse_value
 from gcil_jax.experiments import ENVS, FIGURES
 from gcil_jax.methods import ALGOS
 
@@ -47,6 +47,18 @@ def _field_type(f):
         except ValueError as e:
             raise argparse.ArgumentTypeError(str(e)) from None
     return parse
+
+
+TASK_OPTIONS = [f for f in FIELDS.values() if f.metadata["section"] == "task" and f.name != "env"]
+
+
+def _metavar(f):
+    return "{" + ",".join(f.metadata["choices"]) + "}" if f.metadata["choices"] else "X"
+
+
+def _default_text(f) -> str:
+    v = getattr(Config(), f.name)
+    return f.metadata["none"] if v is None else str(v)
 
 
 def add_config_flags(p: argparse.ArgumentParser) -> None:
@@ -113,10 +125,9 @@ def parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
-    m.add_argument("--walls", choices=("refuse", "slide"), default=None,
-                   help=f"four_rooms: the wall model (as for train; default {Config().walls})")
-    m.add_argument("--pusher-dynamics", choices=PUSHER_DYNAMICS, default=None,
-                   help=f"block_pusher: authors or light (as for train; default {Config().pusher_dynamics})")
+    for f in TASK_OPTIONS:  # the task's options, as for train
+        m.add_argument(f"--{flag_name(f.name)}", type=_field_type(f), default=None, metavar=_metavar(f),
+                       help=f"{f.metadata['help']} (default {_default_text(f)})")
     m.add_argument("--n", type=_field_type(FIELDS["n_demos"]), default=20, help="number of demonstrations (default 20)")
     m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
@@ -342,16 +353,16 @@ def cmd_eval(a) -> int:
 def cmd_demos(a) -> int:
     from gcil_jax.config import foreign_options
 
-    given = {k: v for k, v in (("walls", a.walls), ("pusher_dynamics", a.pusher_dynamics)) if v is not None}
+    from gcil_jax.config import make_env
+
+    given = {f.name: getattr(a, f.name) for f in TASK_OPTIONS if getattr(a, f.name) is not None}
     foreign = foreign_options(a.env, given)
     if foreign:
         raise ValueError("; ".join(foreign))
     _check_out(a.out, folder=False)
-    from gcil_jax import envs
     from gcil_jax import demos as dm
 
-    env = envs.make(a.env, **({"dynamics": a.pusher_dynamics or Config().pusher_dynamics} if a.env == "block_pusher" else
-                              {"walls": a.walls or Config().walls} if a.env == "four_rooms" else {}))
+    env = make_env(Config(env=a.env, **given))
     e, sig = dm.SUBOPTIMAL.get(a.env, (0.0, 0.0)) if a.suboptimal else (0.0, 0.0)
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig

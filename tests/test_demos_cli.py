@@ -216,6 +216,8 @@ def test_damaged_files_and_bad_paths_are_one_line_errors(tmp_path, capsys):
         (["bench", "--env-steps", "--out", str(tmp_path / "t.md")], "give the JSON file"),
         (["demos", "--env", "block_pusher", "--walls", "refuse"], "--walls is an option of four_rooms, not of block_pusher"),
         (["demos", "--pusher-dynamics", "light"], "--pusher-dynamics is an option of block_pusher, not of four_rooms"),
+        (["demos", "--env", "fetch_pick_and_place", "--stack-goal", "random"],
+         "--stack-goal is an option of fetch_stack_two, not of fetch_pick_and_place"),
         (["train", "--algo", "her", "--buffer-episodes", "1000000000", "--out", str(tmp_path / "big")],
          "lower --buffer-episodes"),
         (["bench", "--seeds", ""], "--seeds must list at least one integer"),
