@@ -361,7 +361,7 @@ def _fuzz_demo_file(r: random.Random, good: dict, path) -> None:
             d["env"] = np.asarray(r.choice(["block_pusher", "mars", "", "four_rooms "]))
         elif how == "version":
             d["version"] = r.choice([np.asarray(7), np.asarray([1, 2]), np.asarray(1.5), np.asarray("2")])
-        elif how == "lengths" and "lengths" in d:
+        elif how == "lengths" and "lengths" in d and d["lengths"].size:
             d["lengths"] = d["lengths"].copy()
             d["lengths"][0] = r.choice([0, -3, 10_000])
         elif how == "extra_dims" and "states" in d:
@@ -402,8 +402,8 @@ def _good_flag(r: random.Random, name: str) -> list[str]:
     return []
 
 
-SAFE_TRAIN = [n for n in FIELDS if n not in ("env", "demos", "recipe", "recipe_version", "walls", "pusher_dynamics",
-                                             "physics", "devices", "total_steps", "seeds", "buffer_episodes")]
+SAFE_TRAIN = [n for n in FIELDS if n not in ("env", "demos", "recipe", "recipe_version", "devices", "total_steps", "seeds",
+                                             "buffer_episodes") and not FIELDS[n].metadata["only"]]  # no task options
 
 
 def _bad_value(r: random.Random) -> tuple[str, list[str]]:
