@@ -74,7 +74,7 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
             valid = np.arange(t1 - 1)[None] < np.asarray(length)[:, None]
             return (lg * valid).sum(1) / np.maximum(valid.sum(1), 1)
 
-        demos = load_demos(cfg, env)
+        demos = load_demos(cfg, env, seed=cfg.seed + seed_index)  # the demos this seed learned from
         out["disc_logit_expert"] = float(logits(np.asarray(demos.obs), np.asarray(demos.actions),
                                                 np.asarray(demos.goal), demos.length).mean())
         # the policy's episodes over the span D was trained on (the demos are cut the same way)

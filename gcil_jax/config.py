@@ -160,7 +160,7 @@ class Config:
                        "giving each the smallest share; a count that does not divide seeds repeats the last seed; "
                        "0 = all of this machine's. A resource setting: resume may change it", lo=0)
     recipe: str = opt("tuned", "run", "the task's recipe this config was resolved from (gcil_jax/recipes/TASK.toml)")
-    recipe_version: int = opt(1, "run", "version of that recipe file", lo=0)
+    recipe_version: int = opt(2, "run", "version of that recipe file", lo=0)
 
     # ---------------------------------------------------------------- derived switches
     @property
@@ -362,6 +362,10 @@ def upgrade(d: dict[str, Any], *, strict: bool = False) -> dict[str, Any]:
     on = {k: d[k] for k in REMOVED if k in d and d[k] != REMOVED[k]}
     if d.get("lr_decay") == "cosine":
         on["lr_decay"] = "cosine"
+    if strict and str(d.get("env", "")).startswith("fetch_") and "arm_collisions" not in d:
+        raise RemovedOptionError("this run trained on the earlier Fetch model (a reduced end effector, before "
+                                 "2026-12-17), which gcil-jax no longer has: its logs can be read and plotted, it "
+                                 "cannot be resumed or evaluated")
     if on and strict:
         raise RemovedOptionError("this run used options that gcil-jax no longer has ("
                                  + ", ".join(f"{flag_name(k)} {v}" for k, v in on.items())

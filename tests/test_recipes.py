@@ -155,12 +155,16 @@ def test_old_run_directories_load(tmp_path):
         assert cfg.validate() is cfg
         if os.path.exists(os.path.join(d, "metrics.jsonl")):
             assert os.path.getsize(plot_curve_from_run(d, str(tmp_path / f"{i}.png"))) > 0
+        earlier_fetch = cfg.env.startswith("fetch_") and "arm_collisions" not in json.loads(
+            open(os.path.join(d, "config.json")).read())
         try:
             load_run_config(d, rebuild=True)
-        except Exception as e:  # a removed option: cannot be rebuilt, and says so
+            assert not earlier_fetch, d  # the earlier Fetch model's runs cannot be rebuilt
+        except Exception as e:  # a removed option or model: cannot be rebuilt, and says so
             assert "no longer has" in str(e), (d, e)
+            assert earlier_fetch == ("earlier Fetch model" in str(e)), (d, e)
             refused += 1
-    assert 1 <= refused <= 6
+    assert 10 <= refused <= len(dirs) - 10  # the earlier Fetch model's runs and a few with removed options
     old = json.loads((ROOT / "results/block_pusher_authors/logs/goalgail" / "config.json").read_text())
     assert old["schedule"] == "paper" and upgrade(old)["recipe"] == "paper" and upgrade(old)["recipe_version"] == 0
     with pytest.raises(RemovedOptionError, match="twin-q True"):
