@@ -27,6 +27,7 @@ RESULT_ROWS = [
     ("block_pusher", "gail", "results/block_pusher_authors/logs/gail_s12"),
     ("block_pusher", "her", "results/block_pusher_authors/logs/her"),
     ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
@@ -46,9 +47,11 @@ def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir):
     cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo]))
     assert cfg.recipe == recipes.default_name(env)
     mine, theirs = _settings(cfg), _settings(logged)
-    # Logged before built-in demos were drawn per seed. Seed 0 draws the same demos either way
-    # (demo-seed + 0); the README marks the rows of other seeds "shared demos".
-    assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == ("per_seed", "shared")
+    raw = json.loads((ROOT / run_dir / "config.json").read_text())
+    # Runs logged before built-in demos were drawn per seed shared one set (seed 0 draws the same
+    # demos either way: demo-seed + 0); the README marks the rows of other seeds "shared demos".
+    expected = "per_seed" if "demo_seeding" in raw else "shared"
+    assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == ("per_seed", expected)
     assert mine == theirs
 
 
