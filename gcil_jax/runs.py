@@ -48,10 +48,10 @@ def load_demos(cfg: Config, env, seed: int | None = None):
 
 
 def build(cfg: Config, env=None):
-    """``(env, demos, fns)``; ``demos`` are the first seed's where each seed draws its own
-    (the compiled init draws every seed's inside)."""
+    """``(env, demos, fns)``; where each seed draws its own demos the compiled init draws them
+    and ``demos`` is None (:func:`load_demos` gives one seed's)."""
     env = make_env(cfg) if env is None else env
-    demos = load_demos(cfg, env)
+    demos = None if per_seed_demos(cfg) else load_demos(cfg, env)
     fns = make_train(cfg, env, builtin_demos(cfg, env) if per_seed_demos(cfg) else demos)
     return env, demos, fns
 
