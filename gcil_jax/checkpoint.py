@@ -4,6 +4,11 @@ Every saved step gets a manifest (``MANIFEST``: each file's size and BLAKE2 hash
 before the step is read: a truncated or bit-flipped step is reported as damaged instead of
 being loaded, and :func:`restore_intact` falls back to the newest step that is intact.
 Steps saved before manifests existed are read unchecked.
+
+A run keeps its two newest steps and, beside them, the step with the best evaluation
+coverage (orbax's preservation policies; each iteration's step carries its coverage as orbax
+metrics).  ``--checkpoint best|latest|STEP`` picks one for evaluation and plots
+(:func:`pick_step`); a resume always continues from the newest.
 """
 from __future__ import annotations
 
@@ -16,6 +21,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
+from orbax.checkpoint import checkpoint_managers as ocm
 
 
 MANIFEST = "gcil_manifest.json"
@@ -82,16 +88,26 @@ def verify(step_dir: str) -> str | None:
     return None
 
 
+def _coverage(metrics: dict) -> float:
+    return float(metrics["coverage"])
+
+
 def manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
+    """The ``max_to_keep`` newest steps and the one with the highest coverage (ties: the newer;
+    steps saved without metrics, mid-iteration, count only as newest)."""
+    keep = ocm.AnyPreservationPolicy([ocm.LatestN(n=max_to_keep),
+                                      ocm.BestN(get_metric_fn=_coverage, n=1, keep_checkpoints_without_metrics=False)])
     return ocp.CheckpointManager(
         os.path.abspath(directory),
-        options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True),
+        options=ocp.CheckpointManagerOptions(preservation_policy=keep, best_fn=_coverage, best_mode="max", create=True),
     )
 
 
-def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds: int | None = None) -> None:
+def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds: int | None = None,
+         coverage: float | None = None) -> None:
     """Save synchronously (the buffer is donated to the next chunk, so wait here).  With
-    ``seeds``, only the first ``seeds`` rows of the seed axis (a padded learner's real seeds)."""
+    ``seeds``, only the first ``seeds`` rows of the seed axis (a padded learner's real seeds);
+    ``coverage`` (an iteration's evaluation, mean over seeds) ranks the step for ``best``."""
     host = jax.device_get(learner)
     if seeds is not None:
         host = jax.tree.map(lambda x: x[:seeds], host)
@@ -103,7 +119,7 @@ def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds:
         raise NonFiniteState(f"non-finite values in {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}")
     try:
         mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
-                 force=True)
+                 metrics=None if coverage is None else {"coverage": float(coverage)}, force=True)
         mgr.wait_until_finished()
         write_manifest(os.path.join(str(mgr.directory), str(step)))
     except Exception as e:  # tensorstore / orbax: disk full, permissions, a vanished folder
@@ -117,6 +133,37 @@ def saved_steps(directory: str) -> list[int]:
     if not os.path.isdir(directory):
         return []
     return sorted(int(n) for n in os.listdir(directory) if n.isdigit())
+
+
+def best_step(mgr: ocp.CheckpointManager) -> int | None:
+    """The saved step with the highest coverage (None: no step carries one, e.g. a run saved
+    before steps were ranked)."""
+    ranked = [(_coverage(m), s) for s in mgr.all_steps() if (m := mgr.metrics(s)) is not None and "coverage" in m]
+    return max(ranked)[1] if ranked else None
+
+
+def pick_step(mgr: ocp.CheckpointManager, which: str | int) -> tuple[int, str]:
+    """The step ``which`` names ("best", "latest" or a step number) and how to say it; "best"
+    in a run without ranked steps is the newest."""
+    steps = mgr.all_steps()
+    if not steps:
+        raise CheckpointError(f"no checkpoint in {str(mgr.directory)!r}")
+    if which == "latest":
+        return max(steps), "the newest"
+    if which == "best":
+        best = best_step(mgr)
+        if best is None:
+            return max(steps), "the newest (no step of this run records its coverage)"
+        cov = _coverage(mgr.metrics(best))
+        return best, f"the best by evaluation coverage ({cov:.3f})"
+    try:
+        step = int(which)
+    except (TypeError, ValueError):
+        raise CheckpointError(f"--checkpoint {which!r}: give best, latest or a saved step number") from None
+    if step not in steps:
+        raise CheckpointError(f"--checkpoint {step}: no such step in {str(mgr.directory)!r} (saved: "
+                              f"{', '.join(map(str, sorted(steps)))})")
+    return step, "as asked"
 
 
 def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,

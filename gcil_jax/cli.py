@@ -8,6 +8,8 @@ import os
 import sys
 import time
 
+T_START = time.time()  # when the command started: --time-to counts from here (imports and compile included)
+
 from gcil_jax.config import FIELDS, SECTIONS, TASKS, Config, field_kind, flag_name, parse_value
 from gcil_jax.experiments import ENVS, FIGURES
 from gcil_jax.methods import ALGOS
@@ -86,6 +88,12 @@ def add_config_flags(p: argparse.ArgumentParser) -> None:
         groups[m["section"]].add_argument(f"--{flag_name(name)}", **kw)
 
 
+def _checkpoint_flag(p: argparse.ArgumentParser, what: str = "") -> None:
+    p.add_argument("--checkpoint", default="best", metavar="best|latest|STEP",
+                   help=f"which saved policy{what}: best (highest evaluation coverage, kept beside the two newest; "
+                        "the default), latest, or a step number (the folders in RUN_DIR/checkpoints)")
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="gcil-jax", description=__doc__.split("\n")[0] + " Goal-conditioned imitation learning in JAX.")
     from gcil_jax import __version__
@@ -118,8 +126,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
     add_config_flags(t)
 
-    e = sub.add_parser("eval", help="evaluate a run's newest intact checkpoint (coverage)")
+    e = sub.add_parser("eval", help="evaluate one of a run's checkpoints (coverage; default: the best)")
     e.add_argument("run_dir", metavar="RUN_DIR")
+    _checkpoint_flag(e)
     e.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
                    help="override the run's evaluation noise")
 
@@ -144,11 +153,13 @@ def parser() -> argparse.ArgumentParser:
                                    "the same layer size, memory; then the scaling curve over parallel envs. Medians of --repeats "
                                    "timed calls after a warm-up. Or, with --env-steps, the environments alone.")
     b.add_argument("--env", default="four_rooms", help="task (default four_rooms)")
-    b.add_argument("--algo", default="goalgail,her", help="comma-separated methods (default goalgail,her)")
-    b.add_argument("--seeds", default="1,5,10", help="comma-separated seed counts (default 1,5,10)")
-    b.add_argument("--recipe", default="fast",
+    b.add_argument("--algo", default=None, help="comma-separated methods (default goalgail,her; --time-to: one, "
+                                                "default the recipe's)")
+    b.add_argument("--seeds", default=None, help="comma-separated seed counts (default 1,5,10; --time-to: one count, "
+                                                 "default 5)")
+    b.add_argument("--recipe", default=None,
                    help="the task's recipe (default fast: 2x64, the figures' preset; tuned: the training default; "
-                        "paper: the authors' sizes and schedule)")
+                        "paper: the authors' sizes and schedule; --time-to: default the task's default)")
     b.add_argument("--cycles", type=_field_type(FIELDS["cycles_per_chunk"]), default=2, help="cycles per timed chunk (default 2)")
     b.add_argument("--repeats", type=_positive_int, default=3, help="timed repeats after warm-up; the median is reported (default 3)")
     b.add_argument("--scale-envs", default="1,4,16,64,256,1024,4096",
@@ -161,6 +172,12 @@ def parser() -> argparse.ArgumentParser:
                    help="measure the environments alone instead: env steps/s of --n-envs parallel episodes per "
                         "task (--env, comma-separated or 'all') and --physics backend")
     b.add_argument("--physics", default="mujoco,mjx", help="with --env-steps: backends (default mujoco,mjx)")
+    b.add_argument("--time-to", type=float, default=None, metavar="COVERAGE",
+                   help="time to a result instead: train the recipe on --seeds seeds and report the seconds from the "
+                        "command to each seed's first evaluation at or above COVERAGE (compile included), beside "
+                        "the authors' budget at the measured update rate")
+    b.add_argument("--budget-s", type=float, default=3600.0,
+                   help="with --time-to: stop after this many seconds from the command (default 3600)")
     b.add_argument("--n-envs", default="1,64,512", help="with --env-steps: parallel envs (default 1,64,512)")
 
     x = sub.add_parser("experiment", help="reproduce one of the paper's figures (or all; report: docs/figures.md)",
@@ -208,6 +225,11 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--goal", type=_point, default=None, help="goal x,y for the discriminator map (default: a far corner)")
     pl.add_argument("--seed-index", type=int, default=0, help="which seed of the run to draw (default 0)")
     pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/coverage_map.png, disc_map.png or coverage.png)")
+    _checkpoint_flag(pl, " (coverage and disc maps)")
+    for sp in sub.choices.values():
+        sp.add_argument("--no-compile-cache", action="store_true",
+                        help="do not read or write the persistent compilation cache (default: on, in "
+                             "~/.cache/gcil-jax/xla or $GCIL_JAX_CACHE_DIR; GCIL_JAX_COMPILE_CACHE=0 also turns it off)")
     p.subcommands = sub.choices
     return p
 
@@ -346,7 +368,7 @@ def cmd_train(a) -> int:
 def cmd_eval(a) -> int:
     from gcil_jax.driver import evaluate_run
 
-    print(json.dumps(evaluate_run(a.run_dir, a.eval_noise), indent=2))
+    print(json.dumps(evaluate_run(a.run_dir, a.eval_noise, checkpoint=a.checkpoint), indent=2))
     return 0
 
 
@@ -406,15 +428,32 @@ def cmd_bench(a) -> int:
         bench.env_main(names, phys, _int_list(a.n_envs, "--n-envs"), a.out, a.repeats)
         return 0
     if len(names) != 1:
-        raise ValueError("the chunk benchmark takes one --env")
-
-    algos = [x for x in a.algo.split(",") if x]
+        raise ValueError("the chunk benchmark takes one --env" if a.time_to is None else "--time-to takes one --env")
+    if a.time_to is not None:
+        return _time_to(a, names[0])
+    algos = [x for x in (a.algo or "goalgail,her").split(",") if x]
     bad = [x for x in algos if x not in ALGOS]
     if bad or not algos:
         raise ValueError(f"unknown algo {(bad or [a.algo])[0]!r}; choose from {', '.join(ALGOS)}")
     scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
-    bench.main(names[0], algos, _int_list(a.seeds, "--seeds"), a.recipe, a.out, a.repeats, a.cycles, scale,
+    bench.main(names[0], algos, _int_list(a.seeds or "1,5,10", "--seeds"), a.recipe or "fast", a.out, a.repeats, a.cycles, scale,
                flops=not a.no_flops, devices=a.devices)
+    return 0
+
+
+def _time_to(a, env: str) -> int:
+    from gcil_jax import timeto
+
+    if not 0.0 < a.time_to <= 1.0:
+        raise ValueError(f"--time-to {a.time_to}: give a coverage in (0, 1]")
+    if not a.budget_s > 0:
+        raise ValueError(f"--budget-s {a.budget_s}: give a positive number of seconds")
+    seeds = _int_list(a.seeds or "5", "--seeds")
+    if len(seeds) != 1:
+        raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
+    if a.algo is not None and (a.algo not in ALGOS):
+        raise ValueError(f"--algo {a.algo!r}: --time-to takes one of {', '.join(ALGOS)}")
+    timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START)
     return 0
 
 
@@ -425,7 +464,8 @@ def cmd_plot(a) -> int:
     if os.path.isdir(out):
         raise ValueError(f"--out {out!r} is a folder; give a file name such as {os.path.join(out, a.what + '.png')}")
     path = {"coverage": plots.plot_coverage_map, "disc": plots.plot_disc_map,
-            "curve": plots.plot_curve_from_run}[a.what](a.run_dir, out, goal=a.goal, seed_index=a.seed_index)
+            "curve": plots.plot_curve_from_run}[a.what](a.run_dir, out, goal=a.goal, seed_index=a.seed_index,
+                                                       checkpoint=a.checkpoint)
     print(f"wrote {path}")
     return 0
 
@@ -480,6 +520,10 @@ def main(argv: list[str] | None = None) -> int:
         logging.getLogger("absl").setLevel(logging.CRITICAL)
     from gcil_jax.rundir import TrainingError
 
+    if not a.no_compile_cache:
+        from gcil_jax import compile_cache
+
+        compile_cache.enable()
     try:
         return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)

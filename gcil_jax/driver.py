@@ -232,10 +232,10 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
 
     def save(it, ch, extra):
         nonlocal saved
-        try:
+        try:  # an iteration's step is ranked by its evaluation (the run's best is kept beside the newest)
             ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
                       {"iteration": it, "chunk": ch, "elapsed": elapsed(), "devices": n_dev, "rows": rows, **extra},
-                      seeds=cfg.seeds)
+                      seeds=cfg.seeds, coverage=rows[-1]["coverage"] if ch == 0 and rows else None)
         except ckpt.NonFiniteState as e:  # ch > 0: iteration it + 1 was in progress
             raise TrainingError(_diverged(out, str(e), it + (ch > 0), saved)) from None
         saved = (it, it * cfg.chunks_per_iter + ch)
@@ -265,6 +265,7 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
                 it, ch = it + 1, 0
                 row = metrics_row(cfg, fns, learner, it, infos)
                 env_steps, updates = row["env_steps"], row["updates"]
+                row["best_coverage"] = max([row["coverage"]] + [r.get("best_coverage", r["coverage"]) for r in rows])
                 row.update(wall_time=round(elapsed(), 3),
                            env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
                            updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
@@ -309,7 +310,7 @@ def _evaluation_line(cfg: Config, rows: list[dict], n_iters: int, elapsed: float
     """One plain line per evaluation: iteration, env steps, updates, coverage (best so far, per
     seed), the iteration's rates, time so far and to go."""
     row = rows[-1]
-    best = max(r["coverage"] for r in rows)
+    best = row["best_coverage"]
     per_seed = ""
     if cfg.seeds > 1:
         per_seed = " (seeds " + " / ".join(f"{row[f'coverage_seed{cfg.seed + i}']:.3f}" for i in range(cfg.seeds)) + ")"

@@ -58,12 +58,14 @@ def _check_map_run(run_dir: str, seed_index: int, need_disc: bool = False):
                          else f"--seed-index must be 0: the run has one seed")
 
 
-def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None, **_) -> str:
-    """Each evaluation cell coloured by whether the policy reaches it (paper Figure 2)."""
+def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None,
+                      checkpoint: str | int = "best", **_) -> str:
+    """Each evaluation cell coloured by whether the policy of one checkpoint (default: the best)
+    reaches it (paper Figure 2)."""
     from gcil_jax.runs import restore_run
 
     _check_map_run(run_dir, seed_index)
-    cfg, env, fns, learner, meta = restore_run(run_dir)
+    cfg, env, fns, learner, meta = restore_run(run_dir, checkpoint=checkpoint)
     reached = np.asarray(fns.evaluate_goals(learner))[seed_index]
     goals = np.asarray(env.eval_goals())
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -72,7 +74,9 @@ def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | 
     ax.scatter(goals[~reached, 0], goals[~reached, 1], s=22, marker="s", color="tab:red", label="not reached")
     steps = int(np.asarray(learner.env_steps)[seed_index])
     when = f"{steps:,} env steps" if steps else f"{int(np.asarray(learner.updates)[seed_index]):,} updates"
-    ax.set_title(f"{title or cfg.algo}, seed {cfg.seed + seed_index}, {when}: coverage {reached.mean():.2f}", fontsize=9)
+    which = {"best": " (best)", "latest": " (newest)"}.get(str(checkpoint), "")
+    ax.set_title(f"{title or cfg.algo}, seed {cfg.seed + seed_index}, {when}{which}: coverage {reached.mean():.2f}",
+                 fontsize=9)
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
@@ -80,7 +84,7 @@ def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | 
     return out
 
 
-def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
+def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93, checkpoint: str | int = "best"):
     """``sigmoid(D(s, ., g))`` on an ``n x n`` grid over the Four Rooms map for one goal; for
     (s,s',g) and (s,a,g) inputs D is averaged over eight 0.2-long moves from s.  Returns
     (config, goal, grid xs, values with NaN inside walls)."""
@@ -91,7 +95,7 @@ def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
     from gcil_jax.runs import restore_run
 
     _check_map_run(run_dir, seed_index, need_disc=True)
-    cfg, env, fns, learner, meta = restore_run(run_dir)
+    cfg, env, fns, learner, meta = restore_run(run_dir, checkpoint=checkpoint)
     one = jax.tree.map(lambda x: x[seed_index], learner)
     g = np.asarray(goal if goal is not None else (-17.0, -17.0), np.float32)
     xs = np.linspace(-19.5, 3.5, n, dtype=np.float32)
@@ -110,9 +114,9 @@ def disc_grid(run_dir: str, goal=None, seed_index: int = 0, n: int = 93):
     return cfg, g, xs, v
 
 
-def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, **_) -> str:
+def plot_disc_map(run_dir: str, out: str, goal=None, seed_index: int = 0, checkpoint: str | int = "best", **_) -> str:
     """``sigmoid(D(s, ., g))`` over the Four Rooms map for one goal (paper Figure 6)."""
-    cfg, g, xs, v = disc_grid(run_dir, goal, seed_index)
+    cfg, g, xs, v = disc_grid(run_dir, goal, seed_index, checkpoint=checkpoint)
     fig, ax = plt.subplots(figsize=(5.5, 5))
     im = ax.imshow(v, origin="lower", extent=(xs[0], xs[-1], xs[0], xs[-1]), cmap="viridis")
     _four_rooms_axes(ax)

@@ -95,30 +95,46 @@ def _warn(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def restore_run(run_dir: str, log=_warn, **overrides):
-    """(cfg, env, fns, learner, meta) from a run directory's config and newest intact
-    checkpoint (``meta["step"]`` says which; a damaged newer one is reported through ``log``
-    and left in place)."""
+def restore_run(run_dir: str, log=_warn, checkpoint: str | int = "best", **overrides):
+    """(cfg, env, fns, learner, meta) from a run directory's config and one checkpoint:
+    ``checkpoint`` "best" (the step with the highest evaluation coverage; a damaged one falls
+    back to the newest intact), "latest" (the newest intact) or a step number.  Which step was
+    used is logged (``meta["step"]``, ``meta["checkpoint"]``)."""
     cfg = dataclasses.replace(load_run_config(run_dir, rebuild=True), **{k: v for k, v in overrides.items() if v is not None})
     ckpt_dir = os.path.join(run_dir, "checkpoints")
     if not ckpt.saved_steps(ckpt_dir):
         raise TrainingError(f"{run_dir!r} holds no checkpoint")
-    env, demos, fns = build(cfg)
     mgr = ckpt.manager(ckpt_dir)
     try:
-        learner, meta, step, damaged = ckpt.restore_intact(mgr, fns.init(seed_ids(cfg)), seeds=cfg.seeds, log=log)
+        step, why = ckpt.pick_step(mgr, checkpoint)  # a bad --checkpoint fails before anything compiles
+        env, demos, fns = build(cfg)
+        template = fns.init(seed_ids(cfg))
+        learner, best_fault = None, None
+        if checkpoint != "latest":
+            try:
+                learner, meta = ckpt.restore(mgr, template, step, seeds=cfg.seeds)
+            except ckpt.CheckpointError as e:
+                if checkpoint != "best":
+                    raise
+                best_fault = f"warning: {e}"
+        if learner is None:  # (all steps damaged: one error naming each, no warnings before it)
+            notes = []
+            learner, meta, step, damaged = ckpt.restore_intact(mgr, template, seeds=cfg.seeds, log=notes.append)
+            for n in notes + ([best_fault] if best_fault is not None and best_fault not in notes else []):
+                log(n)
+            why = "the newest intact one" if damaged or best_fault else "the newest"
     finally:
         mgr.close()
-    if damaged:
-        log(f"using checkpoint step {step} (iteration {meta['iteration']}), the newest intact one")
-    return cfg, env, fns, learner, {**meta, "step": step}
+    log(f"using checkpoint step {step} (iteration {meta['iteration']}), {why}")
+    return cfg, env, fns, learner, {**meta, "step": step, "checkpoint": why}
 
 
-def evaluate_run(run_dir: str, eval_noise: float | None = None, log=_warn) -> dict:
-    """Restore a run's newest intact checkpoint and evaluate coverage per seed."""
-    cfg, env, fns, learner, meta = restore_run(run_dir, log=log, eval_noise=eval_noise)
+def evaluate_run(run_dir: str, eval_noise: float | None = None, log=_warn, checkpoint: str | int = "best") -> dict:
+    """Restore one of a run's checkpoints (see :func:`restore_run`) and evaluate coverage per seed."""
+    cfg, env, fns, learner, meta = restore_run(run_dir, log=log, checkpoint=checkpoint, eval_noise=eval_noise)
     metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
-    out = {"iteration": meta["iteration"], "step": meta["step"], "env_steps": int(np.asarray(learner.env_steps)[0])}
+    out = {"iteration": meta["iteration"], "step": meta["step"], "checkpoint": meta["checkpoint"],
+           "env_steps": int(np.asarray(learner.env_steps)[0])}
     for name, vals in metrics.items():
         out[name] = float(vals.mean())
         out[f"{name}_per_seed"] = {str(cfg.seed + i): float(c) for i, c in enumerate(vals)}

@@ -199,7 +199,7 @@ def test_a_damaged_checkpoint_falls_back_to_the_intact_one(trained, tmp_path, ho
         (d / "checkpoints" / "4" / ckpt.MANIFEST).write_text('{"files": {"x": 5}}')
         assert "manifest cannot be read" in ckpt.verify(str(d / "checkpoints" / "4"))
     warnings = []
-    res = evaluate_run(str(d), log=warnings.append)
+    res = evaluate_run(str(d), log=warnings.append, checkpoint="latest")
     assert res["step"] == 2 and res["iteration"] == 1
     assert warnings[0].startswith("warning: checkpoint step 4 is damaged: ") and "step 2" in warnings[-1]
     if how == "flip":
@@ -210,6 +210,34 @@ def test_a_damaged_checkpoint_falls_back_to_the_intact_one(trained, tmp_path, ho
     assert [m for m in log if "damaged step 4 moved to" in m]
     assert os.listdir(d / "damaged_checkpoints")[0].startswith("4_")
     assert [r["coverage"] for r in again.rows] == [r["coverage"] for r in full.rows]
+
+
+def test_the_best_checkpoint_is_kept_beside_the_newest_and_is_the_default(tmp_path, capsys):
+    from gcil_jax.driver import run
+    from gcil_jax.runs import evaluate_run
+
+    d = tmp_path / "run"
+    cfg = dataclasses.replace(CFG, total_steps=3 * CFG.total_steps)  # six iterations: steps 2, 4, ..., 12
+    res = run(cfg, str(d), progress=False, plot=False, log=lambda s: None)
+    cov = [r["coverage"] for r in res.rows]
+    steps = [2 * (i + 1) for i in range(len(cov))]
+    best = max(range(len(cov)), key=lambda i: (cov[i], i))  # ties: the newer
+    assert sorted(int(s) for s in os.listdir(d / "checkpoints")) == sorted({steps[-2], steps[-1], steps[best]})
+    assert [r["best_coverage"] for r in res.rows] == list(np.maximum.accumulate(cov))
+    for which, i in (("best", best), ("latest", -1), (steps[-2], -2)):
+        notes = []
+        ev = evaluate_run(str(d), log=notes.append, checkpoint=which)
+        assert ev["step"] == steps[i] and ev["coverage"] == pytest.approx(cov[i], abs=1e-6), which
+        assert notes == [f"using checkpoint step {steps[i]} (iteration {steps[i] // 2}), {ev['checkpoint']}"]
+    assert "best by evaluation coverage" in evaluate_run(str(d), log=lambda s: None)["checkpoint"]
+    rc, _, err = _call(["eval", str(d), "--checkpoint", "3"], capsys)
+    assert rc == 1 and err.count("\n") == 1 and "no such step" in err and str(steps[-1]) in err
+    # a damaged best step falls back to the newest intact one, with one warning
+    if best < len(cov) - 2:
+        _damage(d / "checkpoints" / str(steps[best]), "truncate")
+        notes = []
+        ev = evaluate_run(str(d), log=notes.append)
+        assert ev["step"] == steps[-1] and len(notes) == 2 and f"step {steps[best]} is damaged" in notes[0]
 
 
 def test_every_checkpoint_damaged_is_one_line(trained, tmp_path, capsys):
