@@ -453,7 +453,10 @@ def _time_to(a, env: str) -> int:
         raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
     if a.algo is not None and (a.algo not in ALGOS):
         raise ValueError(f"--algo {a.algo!r}: --time-to takes one of {', '.join(ALGOS)}")
-    timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START)
+    import shlex
+
+    timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START,
+                command="gcil-jax " + " ".join(shlex.quote(x) for x in a.argv))
     return 0
 
 

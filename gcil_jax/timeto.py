@@ -32,10 +32,10 @@ def authors_steps_to(env: str, algo: str, target: float) -> tuple[int | None, st
     if algo in AUTHORS_MODE and AUTHORS_MODE[algo] in curves:
         steps, mean, _ = curves[AUTHORS_MODE[algo]]
         hit = np.nonzero(mean >= target)[0]
-        return (int(steps[hit[0]]) if hit.size else None), "the authors' logs (mean of 3 seeds)"
+        return (int(steps[hit[0]]) if hit.size else None), "the authors' logs, mean of 3 seeds"
     pts = PAPER_POINTS.get(env, {}).get(algo, [])
     hit = [s for s, c in pts if c >= target]
-    return (hit[0] if hit else None), ("the paper's Figure 3 (read from the plot)" if pts else "no record")
+    return (hit[0] if hit else None), ("the paper's Figure 3, read from the plot" if pts else "no record")
 
 
 def authors_updates(env_name: str, algo: str, steps: int) -> int:
@@ -103,9 +103,9 @@ def markdown(res: dict) -> str:
     a = res["authors"]
     lines.append("")
     if a["env_steps"] is None:
-        lines.append(f"authors: {a['source']}: no point at or above {res['target']}")
+        lines.append(f"authors: no point at or above {res['target']} ({a['source']})")
     else:
-        lines.append(f"authors ({a['source']}): {a['env_steps']:,} env steps = {a['updates']:,} updates, "
+        lines.append(f"authors: {a['env_steps']:,} env steps = {a['updates']:,} updates ({a['source']}), "
                      f"{a['seconds_at_our_rate']:,} s at this run's {res['updates_per_s_per_seed']:,} updates/s per seed")
     return "\n".join(lines)
 
@@ -120,13 +120,13 @@ def config_for(env: str, recipe: str | None, algo: str | None, seeds: int, devic
 
 
 def main(env: str, target: float, seeds: int, recipe: str | None, algo: str | None, budget_s: float,
-         devices: int, out: str | None, t_cmd: float) -> dict:
+         devices: int, out: str | None, t_cmd: float, command: str = "") -> dict:
     from gcil_jax.bench import machine, write
 
     cfg = config_for(env, recipe, algo, seeds, devices)
     res = run(cfg, target, budget_s, t_cmd)
-    res["machine"] = machine()
-    text = f"machine: {res['machine']}\n\n" + markdown(res)
+    res.update(machine=machine(), command=command)
+    text = (f"`{command}`\n\n" if command else "") + f"machine: {res['machine']}\n\n" + markdown(res)
     print("\n" + text, flush=True)
     if out:
         write(out, res, text)

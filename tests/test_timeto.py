@@ -12,7 +12,7 @@ from gcil_jax.cli import main
 def test_authors_budget_from_their_logs_and_the_paper():
     # REFERENCE.md: Four Rooms goalGAIL 0.51 / 0.71 / 0.81 after 1 / 2 / 3 iterations of 75k env
     # steps and 50k policy updates each
-    assert timeto.authors_steps_to("four_rooms", "goalgail", 0.8) == (225_000, "the authors' logs (mean of 3 seeds)")
+    assert timeto.authors_steps_to("four_rooms", "goalgail", 0.8) == (225_000, "the authors' logs, mean of 3 seeds")
     assert timeto.authors_steps_to("four_rooms", "goalgail", 0.7)[0] == 150_000
     assert timeto.authors_updates("four_rooms", "goalgail", 225_000) == 150_000
     assert timeto.authors_steps_to("four_rooms", "goalgail", 0.99)[0] is None
