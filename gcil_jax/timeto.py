@@ -47,23 +47,33 @@ def authors_updates(env_name: str, algo: str, steps: int) -> int:
     return int(round(steps * cfg.updates_per_cycle / (cfg.n_envs * make_env(cfg).horizon)))
 
 
+TOL = 1e-6  # coverage is a float32 share of the evaluation goals: 89 of 100 reads 0.88999999
+
+
+def first_hits(rows: list[dict], seeds: list[int], target: float) -> dict[int, dict]:
+    """Per seed, the first evaluation row at or above ``target``: its time since the command,
+    env steps, updates and coverage (seeds that never got there are left out)."""
+    hit: dict[int, dict] = {}
+    for row in rows:
+        for s in seeds:
+            if s not in hit and row[f"coverage_seed{s}"] >= target - TOL:
+                hit[s] = {"seconds": row["since_command_s"], "env_steps": row["env_steps"], "updates": row["updates"],
+                          "coverage": round(row[f"coverage_seed{s}"], 4)}
+    return hit
+
+
 def run(cfg: Config, target: float, budget_s: float, t_cmd: float, out: str | None = None, log=print) -> dict:
     """Train ``cfg`` until each seed's coverage reaches ``target`` (or ``budget_s`` seconds since
     ``t_cmd``, a ``time.time()`` taken when the command started); returns the per-seed times."""
     from gcil_jax.driver import run as train
 
     seeds = [cfg.seed + i for i in range(cfg.seeds)]
-    hit: dict[int, dict] = {}
     rows_seen = []
 
     def stop_when(row: dict) -> bool:
         now = time.time() - t_cmd
         rows_seen.append(dict(row, since_command_s=round(now, 1)))
-        for s in seeds:
-            if s not in hit and row[f"coverage_seed{s}"] >= target:
-                hit[s] = {"seconds": round(now, 1), "env_steps": row["env_steps"], "updates": row["updates"],
-                          "coverage": round(row[f"coverage_seed{s}"], 4)}
-        return len(hit) == len(seeds) or now >= budget_s
+        return len(first_hits(rows_seen, seeds, target)) == len(seeds) or now >= budget_s
 
     folder = out or tempfile.mkdtemp(prefix="gcil-jax-time-to-")
     log(f"training {cfg.env} {cfg.algo} (recipe {cfg.recipe}), {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
@@ -80,6 +90,7 @@ def run(cfg: Config, target: float, budget_s: float, t_cmd: float, out: str | No
     if steps is not None:
         upd = authors_updates(cfg.env, cfg.algo, steps)
         authors.update(updates=upd, seconds_at_our_rate=round(upd / upd_per_s_seed, 1))
+    hit = first_hits(rows_seen, seeds, target)
     per_seed = {str(s): hit.get(s) for s in seeds}
     reached = [v["seconds"] for v in per_seed.values() if v is not None]
     return {"env": cfg.env, "algo": cfg.algo, "recipe": cfg.recipe, "seeds": cfg.seeds, "target": target,

@@ -48,3 +48,12 @@ def test_bad_time_to_flags_are_one_line(argv, msg, capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and msg in err
+
+
+def test_a_float32_share_at_the_target_counts():
+    import numpy as np
+
+    row = {"coverage_seed0": float(np.float32(89) / np.float32(100)), "since_command_s": 5.0, "env_steps": 1, "updates": 2}
+    assert row["coverage_seed0"] < 0.89  # what a float32 mean of 89 hits in 100 reads as
+    assert timeto.first_hits([row], [0], 0.89)[0]["seconds"] == 5.0
+    assert timeto.first_hits([row], [0], 0.8901) == {}
