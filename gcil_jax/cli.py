@@ -431,12 +431,12 @@ def cmd_bench(a) -> int:
         raise ValueError("the chunk benchmark takes one --env" if a.time_to is None else "--time-to takes one --env")
     if a.time_to is not None:
         return _time_to(a, names[0])
-    algos = [x for x in (a.algo or "goalgail,her").split(",") if x]
+    algos = [x for x in (a.algo if a.algo is not None else "goalgail,her").split(",") if x]
     bad = [x for x in algos if x not in ALGOS]
     if bad or not algos:
         raise ValueError(f"unknown algo {(bad or [a.algo])[0]!r}; choose from {', '.join(ALGOS)}")
     scale = _int_list(a.scale_envs, "--scale-envs") if a.scale_envs.strip() else []
-    bench.main(names[0], algos, _int_list(a.seeds or "1,5,10", "--seeds"), a.recipe or "fast", a.out, a.repeats, a.cycles, scale,
+    bench.main(names[0], algos, _int_list(a.seeds if a.seeds is not None else "1,5,10", "--seeds"), a.recipe if a.recipe is not None else "fast", a.out, a.repeats, a.cycles, scale,
                flops=not a.no_flops, devices=a.devices)
     return 0
 
@@ -448,7 +448,7 @@ def _time_to(a, env: str) -> int:
         raise ValueError(f"--time-to {a.time_to}: give a coverage in (0, 1]")
     if not a.budget_s > 0:
         raise ValueError(f"--budget-s {a.budget_s}: give a positive number of seconds")
-    seeds = _int_list(a.seeds or "5", "--seeds")
+    seeds = _int_list(a.seeds if a.seeds is not None else "5", "--seeds")
     if len(seeds) != 1:
         raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
     if a.algo is not None and (a.algo not in ALGOS):

@@ -260,12 +260,15 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
                 "wall_time", "env_steps_per_s", "updates_per_s"):
         assert col in header
     capsys.readouterr()
-    assert main(["eval", str(out)]) == 0
+    assert main(["eval", str(out), "--checkpoint", "latest"]) == 0
     import json
 
     res = json.loads(capsys.readouterr().out)
-    last = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
-    assert res["env_steps"] == 2400 and abs(res["coverage"] - last["coverage"]) < 1e-6
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert res["env_steps"] == 2400 and abs(res["coverage"] - rows[-1]["coverage"]) < 1e-6
+    assert main(["eval", str(out)]) == 0  # the default: the best iteration's step
+    res = json.loads(capsys.readouterr().out)
+    assert abs(res["coverage"] - max(r["coverage"] for r in rows)) < 1e-6 and "best" in res["checkpoint"]
     # the same --out again: refused in one line, the run left as it was; --overwrite starts afresh
     args = ["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
             "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",

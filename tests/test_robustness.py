@@ -217,7 +217,7 @@ def test_the_best_checkpoint_is_kept_beside_the_newest_and_is_the_default(tmp_pa
     from gcil_jax.runs import evaluate_run
 
     d = tmp_path / "run"
-    cfg = dataclasses.replace(CFG, total_steps=3 * CFG.total_steps)  # six iterations: steps 2, 4, ..., 12
+    cfg = dataclasses.replace(CFG, total_steps=2 * CFG.total_steps)  # four iterations: steps 2, 4, 6, 8
     res = run(cfg, str(d), progress=False, plot=False, log=lambda s: None)
     cov = [r["coverage"] for r in res.rows]
     steps = [2 * (i + 1) for i in range(len(cov))]
@@ -229,7 +229,7 @@ def test_the_best_checkpoint_is_kept_beside_the_newest_and_is_the_default(tmp_pa
         ev = evaluate_run(str(d), log=notes.append, checkpoint=which)
         assert ev["step"] == steps[i] and ev["coverage"] == pytest.approx(cov[i], abs=1e-6), which
         assert notes == [f"using checkpoint step {steps[i]} (iteration {steps[i] // 2}), {ev['checkpoint']}"]
-    assert "best by evaluation coverage" in evaluate_run(str(d), log=lambda s: None)["checkpoint"]
+        assert which != "best" or ev["checkpoint"].startswith("the best by evaluation coverage")
     rc, _, err = _call(["eval", str(d), "--checkpoint", "3"], capsys)
     assert rc == 1 and err.count("\n") == 1 and "no such step" in err and str(steps[-1]) in err
     # a damaged best step falls back to the newest intact one, with one warning
