@@ -55,7 +55,7 @@ def _check_map_run(run_dir: str, seed_index: int, need_disc: bool = False):
         raise ValueError(f"run {run_dir!r} ({cfg.algo}) has no discriminator; use a gail or goalgail run")
     if not 0 <= seed_index < cfg.seeds:
         raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]" if cfg.seeds > 1
-                         else f"--seed-index must be 0: the run has one seed")
+                         else "--seed-index must be 0: the run has one seed")
 
 
 def plot_coverage_map(run_dir: str, out: str, seed_index: int = 0, title: str | None = None,

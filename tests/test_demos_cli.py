@@ -152,7 +152,6 @@ def test_cli_errors_are_one_line(tmp_path):
 
 def test_more_cli_errors_are_one_line(tmp_path, capsys):
     """In-process (no interpreter start-up per case): each bad input exits 1 or 2 with a message."""
-    import json
 
     from gcil_jax.config import Config
 
