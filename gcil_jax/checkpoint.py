@@ -135,13 +135,6 @@ def saved_steps(directory: str) -> list[int]:
     return sorted(int(n) for n in os.listdir(directory) if n.isdigit())
 
 
-def best_step(mgr: ocp.CheckpointManager) -> int | None:
-    """The saved step with the highest coverage (None: no step carries one, e.g. a run saved
-    before steps were ranked)."""
-    ranked = [(_coverage(m), s) for s in mgr.all_steps() if (m := mgr.metrics(s)) is not None and "coverage" in m]
-    return max(ranked)[1] if ranked else None
-
-
 def pick_step(mgr: ocp.CheckpointManager, which: str | int) -> tuple[int, str]:
     """The step ``which`` names ("best", "latest" or a step number) and how to say it; "best"
     in a run without ranked steps is the newest."""
@@ -151,7 +144,7 @@ def pick_step(mgr: ocp.CheckpointManager, which: str | int) -> tuple[int, str]:
     if which == "latest":
         return max(steps), "the newest"
     if which == "best":
-        best = best_step(mgr)
+        best = mgr.best_step()  # orbax ranks the steps saved with metrics by ``best_fn`` (ties: the newer)
         if best is None:
             return max(steps), "the newest (no step of this run records its coverage)"
         cov = _coverage(mgr.metrics(best))

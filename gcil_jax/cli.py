@@ -453,10 +453,8 @@ def _time_to(a, env: str) -> int:
         raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
     if a.algo is not None and (a.algo not in ALGOS):
         raise ValueError(f"--algo {a.algo!r}: --time-to takes one of {', '.join(ALGOS)}")
-    import shlex
-
     timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START,
-                command="gcil-jax " + " ".join(shlex.quote(x) for x in a.argv))
+                command=_command_line(a))
     return 0
 
 
@@ -473,12 +471,17 @@ def cmd_plot(a) -> int:
     return 0
 
 
-def cmd_experiment(a) -> int:
+def _command_line(a) -> str:
+    """The command as the user typed it (for the records that say how a result was made)."""
     import shlex
 
+    return "gcil-jax " + " ".join(shlex.quote(x) for x in a.argv)
+
+
+def cmd_experiment(a) -> int:
     from gcil_jax.experiments import figures
 
-    return figures.run_cli(a, "gcil-jax " + " ".join(shlex.quote(x) for x in a.argv))
+    return figures.run_cli(a, _command_line(a))
 
 
 def cmd_compare(a) -> int:

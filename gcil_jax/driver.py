@@ -265,7 +265,7 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
                 it, ch = it + 1, 0
                 row = metrics_row(cfg, fns, learner, it, infos)
                 env_steps, updates = row["env_steps"], row["updates"]
-                row["best_coverage"] = max([row["coverage"]] + [r.get("best_coverage", r["coverage"]) for r in rows])
+                row["best_coverage"] = max(r["coverage"] for r in rows + [row])
                 row.update(wall_time=round(elapsed(), 3),
                            env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
                            updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
