@@ -151,7 +151,8 @@ def parser() -> argparse.ArgumentParser:
                        description="Times the fused chunk per method and seed count: compile time, updates/s, env steps/s, "
                                    "achieved FLOP/s (XLA cost analysis) as a fraction of this machine's measured matmul rate at "
                                    "the same layer size, memory; then the scaling curve over parallel envs. Medians of --repeats "
-                                   "timed calls after a warm-up. Or, with --env-steps, the environments alone.")
+                                   "timed calls after a warm-up. Or, with --env-steps, the environments alone; with --time-to, the seconds to a "
+                                   "coverage level.")
     b.add_argument("--env", default="four_rooms", help="task (default four_rooms)")
     b.add_argument("--algo", default=None, help="comma-separated methods (default goalgail,her; --time-to: one, "
                                                 "default the recipe's)")
