@@ -1,16 +1,25 @@
 """Gymnasium goal-env view of every gcil-jax task, for other libraries (e.g. SB3's HER).
 
-    from gcil_jax.envs.gym_adapter import make
-    env = make("four_rooms")          # or "block_pusher", ...
+    import gymnasium as gym
+    import gcil_jax                                   # registers the ids below
+    env = gym.make("gcil_jax/FourRooms-v0", render_mode="rgb_array")
     obs, info = env.reset(seed=0)     # {"observation", "achieved_goal", "desired_goal"}
     obs, r, terminated, truncated, info = env.step(env.action_space.sample())
+    frame = env.render()              # uint8 [320, 320, 3]
+
+Ids (registered by ``import gcil_jax`` where gymnasium is installed):
+``gcil_jax/FourRooms-v0``, ``gcil_jax/BlockPusher-v0``, ``gcil_jax/FetchPickAndPlace-v0``,
+``gcil_jax/FetchStackTwo-v0``; keyword arguments of ``gym.make`` go to the task's
+constructor (e.g. ``walls="refuse"``, ``dynamics="light"``, ``physics="mjx"``).
+``make(name)`` here builds the same env from a gcil-jax task name.
 
 The dynamics are the task's own jitted ``step`` (for MuJoCo tasks, the C backend by
 default on a CPU), so a policy sees exactly what the gcil-jax trainer sees.  Reward is
-the sparse ``1[success]`` of the trainer (``compute_reward`` is vectorised over leading
-axes, as HER replay buffers need); an episode terminates at success, like the trainer's
-training episodes, and is truncated at the task horizon.  Requires ``gymnasium``
-(``pip install 'gcil-jax[gym]'``).
+the sparse ``1[success]`` of the trainer (``compute_reward``, ``compute_terminated`` and
+``compute_truncated`` are vectorised over leading axes, as HER replay buffers need); an
+episode terminates at success, like the trainer's training episodes, and is truncated at
+the task horizon.  The observation space is the task's box (``bounds()``: finite where the
+task has walls or reach limits).
 """
 from __future__ import annotations
 
@@ -32,14 +41,19 @@ from gcil_jax.envs import make as make_task
 class GoalEnvAdapter(gym.Env):
     """One environment of a gcil-jax task behind the Gymnasium API (goal-env dict obs)."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
-    def __init__(self, task):
-        self.task = task
-        inf = np.float32(np.inf)
-        box = lambda n: spaces.Box(-inf, inf, (n,), np.float32)
-        self.observation_space = spaces.Dict({"observation": box(task.obs_dim), "achieved_goal": box(task.goal_dim),
-                                              "desired_goal": box(task.goal_dim)})
+    def __init__(self, task="four_rooms", render_mode: str | None = None, width: int = 320, height: int = 320,
+                 **options):
+        task = make_task(task, **options) if isinstance(task, str) else task
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: this env renders rgb_array frames only")
+        self.task, self.render_mode, self._size = task, render_mode, (int(width), int(height))
+        self._renderer = None
+        b = task.bounds()
+        box = lambda lo, hi: spaces.Box(np.asarray(lo, np.float32), np.asarray(hi, np.float32), dtype=np.float32)  # noqa: E731
+        self.observation_space = spaces.Dict({"observation": box(*b["obs"]), "achieved_goal": box(*b["goal"]),
+                                              "desired_goal": box(*b["goal"])})
         self.action_space = spaces.Box(-1.0, 1.0, (task.act_dim,), np.float32)
         self._reset_to = jax.jit(task.reset_to)
         self._sample_goal = jax.jit(task.sample_goal)
@@ -53,6 +67,7 @@ class GoalEnvAdapter(gym.Env):
         self._step_view = jax.jit(step_view)
         self._view = jax.jit(lambda s: (s.obs, task.achieved_goal(s.obs), s.goal))
         self._state = None
+        self._path: list[np.ndarray] = []
 
     def _obs(self, view=None) -> dict[str, np.ndarray]:
         o, ag, g = jax.device_get(view if view is not None else self._view(self._state))
@@ -65,7 +80,9 @@ class GoalEnvAdapter(gym.Env):
         goal = (options or {}).get("goal")
         goal = self._sample_goal(key) if goal is None else jnp.asarray(goal, jnp.float32)
         self._state = self._reset_to(key, goal)
-        return self._obs(), {"is_success": bool(self._state.success)}
+        obs = self._obs()
+        self._path = [obs["observation"]]
+        return obs, {"is_success": bool(self._state.success)}
 
     def step(self, action):
         if self._state is None:
@@ -73,6 +90,7 @@ class GoalEnvAdapter(gym.Env):
         self._state, view = self._step_view(self._state, np.asarray(action, np.float32))
         o, ag, g, success, t = jax.device_get(view)
         obs = self._obs((o, ag, g))
+        self._path.append(obs["observation"])
         success = bool(success)
         truncated = int(t) >= self.task.horizon and not success
         return obs, float(success), success, truncated, {"is_success": success}
@@ -81,7 +99,33 @@ class GoalEnvAdapter(gym.Env):
         """``1[success]`` for any leading shape (HER relabeling calls this in batches)."""
         return np.asarray(self._success(jnp.asarray(achieved_goal), jnp.asarray(desired_goal)), np.float32)
 
+    def compute_terminated(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """Success ends an episode (any leading shape)."""
+        return np.asarray(self._success(jnp.asarray(achieved_goal), jnp.asarray(desired_goal)), bool)
 
-def make(name: str, **options) -> GoalEnvAdapter:
-    """The registered task ``name`` (``options`` go to its constructor) as a Gymnasium env."""
-    return GoalEnvAdapter(make_task(name, **options))
+    def compute_truncated(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """Never from the goals (truncation is the horizon's, reported by ``step``)."""
+        return np.zeros(np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1]), bool)
+
+    def render(self):
+        """The current state as an ``rgb_array`` frame (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            return None
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from gcil_jax.envs.render import FrameRenderer
+
+            self._renderer = FrameRenderer(self.task, *self._size)
+        return self._renderer(jax.device_get(self._state), path=self._path[:-1])
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
+
+def make(name: str, render_mode: str | None = None, **options) -> GoalEnvAdapter:
+    """The gcil-jax task ``name`` (``options`` go to its constructor) as a Gymnasium env."""
+    return GoalEnvAdapter(make_task(name, **options), render_mode=render_mode)

@@ -99,7 +99,7 @@ def parser() -> argparse.ArgumentParser:
     from gcil_jax import __version__
 
     p.add_argument("--version", action="version", version=f"gcil-jax {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,demos,plot,bench,experiment,compare}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,export,render,demos,plot,bench,experiment,compare}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), vmapped over "
@@ -131,6 +131,31 @@ def parser() -> argparse.ArgumentParser:
     _checkpoint_flag(e)
     e.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
                    help="override the run's evaluation noise")
+
+    xp = sub.add_parser("export", help="write a run's policy as a serialized jax.export function (loads with jax alone)",
+                        description="Writes (obs [B, obs_dim], goal [B, goal_dim]) -> action [B, act_dim], the "
+                                    "normaliser included, for any batch size B, lowered for CPU and CUDA. Load it with "
+                                    "jax.export.deserialize(open(FILE, 'rb').read()).call(obs, goal).")
+    xp.add_argument("run_dir", metavar="RUN_DIR")
+    _checkpoint_flag(xp)
+    xp.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds (default 0, the first)")
+    xp.add_argument("--out", default=None, metavar="FILE", help="output file (default RUN_DIR/policy.jaxexport)")
+    xp.add_argument("--platforms", default="cpu,cuda", help="comma-separated platforms to lower for (default cpu,cuda)")
+
+    rd = sub.add_parser("render", help="roll a run's policy out and write a video (.gif or .mp4)",
+                        description="Episodes of the deterministic policy from the task's start state, each until its goal "
+                                    "is reached or the horizon ends: offscreen MuJoCo (headless EGL) for the MuJoCo "
+                                    "tasks, a drawn top view for Four Rooms. Goals: --goal, or spread over the task's "
+                                    "evaluation goals.")
+    rd.add_argument("run_dir", metavar="RUN_DIR")
+    _checkpoint_flag(rd)
+    rd.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds (default 0, the first)")
+    rd.add_argument("--goal", action="append", default=None, metavar="X,Y,...",
+                    help="a goal (goal_dim comma-separated numbers; repeatable: one episode each)")
+    rd.add_argument("--episodes", type=_positive_int, default=3, help="episodes without --goal (default 3)")
+    rd.add_argument("--size", default="320x320", metavar="WxH", help="frame size in pixels (default 320x320)")
+    rd.add_argument("--fps", type=_positive_int, default=25, help="frames per second (default 25)")
+    rd.add_argument("--out", default=None, metavar="FILE.gif|FILE.mp4", help="output video (default RUN_DIR/policy.gif)")
 
     m = sub.add_parser("demos", help="write scripted-expert demonstrations to a .npz file")
     m.add_argument("--env", choices=_env_names(), default="four_rooms", help="task (default four_rooms)")
@@ -373,6 +398,66 @@ def cmd_eval(a) -> int:
     return 0
 
 
+def cmd_export(a) -> int:
+    from gcil_jax.policy import load_policy
+
+    out = a.out if a.out is not None else os.path.join(a.run_dir, "policy.jaxexport")
+    _check_out(out, folder=False)
+    platforms = tuple(p.strip() for p in a.platforms.split(",") if p.strip())
+    if not platforms or any(p not in ("cpu", "cuda", "rocm", "tpu") for p in platforms):
+        raise ValueError(f"--platforms {a.platforms!r}: give some of cpu, cuda, rocm, tpu, comma-separated")
+    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index, log=_warn)
+    pi.export(out, platforms=platforms)
+    print(f"wrote {out}: seed {pi.info['seed']}, checkpoint step {pi.info['step']} (iteration {pi.info['iteration']}, "
+          f"{pi.info['checkpoint']}); (obs [B, {pi.obs_dim}], goal [B, {pi.goal_dim}]) -> action [B, {pi.act_dim}] "
+          f"for {', '.join(platforms)}")
+    return 0
+
+
+def cmd_render(a) -> int:
+    import numpy as np
+
+    from gcil_jax.video import FORMATS, rollout_frames, write_video
+
+    out = a.out if a.out is not None else os.path.join(a.run_dir, "policy.gif")
+    if os.path.splitext(out)[1].lower() not in FORMATS:
+        raise ValueError(f"--out {out!r}: give a .gif or .mp4 file name")
+    _check_out(out, folder=False)
+    try:
+        w, h = (int(x) for x in a.size.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {a.size!r}: give WIDTHxHEIGHT, e.g. 320x320") from None
+    from gcil_jax.policy import load_policy
+
+    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index, log=_warn)
+    if a.goal:
+        goals = []
+        for g in a.goal:
+            try:
+                v = [float(x) for x in g.split(",")]
+            except ValueError:
+                v = []
+            if len(v) != pi.goal_dim or not np.isfinite(v).all():
+                raise ValueError(f"--goal {g!r}: give {pi.goal_dim} comma-separated numbers for {pi.cfg.env}")
+            goals.append(v)
+        goals = np.asarray(goals, np.float32)
+    else:
+        from gcil_jax.config import make_env
+
+        pool = np.asarray(make_env(pi.cfg).eval_goals())
+        goals = pool[np.linspace(0, len(pool) - 1, a.episodes).round().astype(int)]
+    frames, episodes = rollout_frames(pi, goals, width=w, height=h)
+    write_video(out, frames, fps=a.fps)
+    reached = sum(e["success"] for e in episodes)
+    print(f"wrote {out}: {len(frames)} frames, {len(episodes)} episode{'s' if len(episodes) > 1 else ''} "
+          f"({reached} reached the goal); seed {pi.info['seed']}, checkpoint step {pi.info['step']}")
+    return 0
+
+
+def _warn(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
 def cmd_demos(a) -> int:
     from gcil_jax.config import foreign_options
 
@@ -532,7 +617,7 @@ def main(argv: list[str] | None = None) -> int:
 
         compile_cache.enable()
     try:
-        return {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
+        return {"train": cmd_train, "eval": cmd_eval, "export": cmd_export, "render": cmd_render, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)
     except (ValueError, TrainingError, OSError) as e:  # DemoFileError is a ValueError; OSError: paths, full disk
         if debug:

@@ -23,8 +23,8 @@ from gcil_jax import learner as budget
 from gcil_jax import sharding
 from gcil_jax.config import Config, make_env
 from gcil_jax.plots import coverage_curve
-from gcil_jax.rundir import (RunLock, TrainingError, append_row, load_run_config, read_rows,  # noqa: F401  (public)
-                             remove_run_files, write_rows)
+from gcil_jax.rundir import (DEMOS_COPY, RUN_FILES, RunLock, TrainingError, append_row,  # noqa: F401  (public)
+                             load_run_config, read_rows, remove_run_files, store_demos, write_rows, write_run_info)
 from gcil_jax.runs import build, check_buffer_fits, evaluate_run, load_demos, restore_run, seed_ids  # noqa: F401
 
 
@@ -192,14 +192,17 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
         log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({cfg.cycles_per_chunk} cycles x "
             f"{cfg.updates_per_cycle} updates, {cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
             f"on {n_dev} device{'s' if n_dev > 1 else ''})")
+        demos_source = cfg.demos
         if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
-            if overwrite:
-                remove_run_files(out)
+            if overwrite:  # (not a demos.npz this run trains on)
+                own = cfg.demos and os.path.abspath(cfg.demos) == os.path.abspath(os.path.join(out, DEMOS_COPY))
+                remove_run_files(out, tuple(n for n in RUN_FILES if not (own and n == DEMOS_COPY)))
             else:  # no run here (else it was refused): only stale metrics of an attempt that saved nothing
                 remove_run_files(out, ("metrics.jsonl", "metrics.csv"))
             mgr = ckpt.manager(ckpt_dir)
         with open(os.path.join(out, "config.json"), "w") as f:
-            f.write(cfg.to_json())
+            f.write(store_demos(out, cfg).to_json())
+        write_run_info(out, sharding.seed_devices(cfg), demos_source=demos_source, resume=resume)
         return _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev,
                      tensorboard, progress, log, plot, stop_when)
     finally:

@@ -1,6 +1,9 @@
 """A run directory's files: its config, its metrics rows; errors that stop a run.
 
     config.json        resolved configuration
+    run.json           how the run was made: command lines, package versions, git commit, devices
+                       (one entry for the start and one per resume), the demo file's source and hash
+    demos.npz          a copy of the --demos file (config.json names it): the run never needs the original
     metrics.jsonl      one row per iteration, appended and flushed as each iteration ends
     metrics.csv        the same rows as a table (rewritten whole, atomically)
     coverage.png       coverage curve (per seed and mean)
@@ -11,13 +14,20 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
+import hashlib
 import json
 import os
+import shlex
 import shutil
 import socket
 import time
 
 from gcil_jax.config import Config, upgrade
+
+
+RUN_INFO = "run.json"
+DEMOS_COPY = "demos.npz"
 
 
 class TrainingError(RuntimeError):
@@ -28,7 +38,7 @@ ROW_KEYS = ("iteration", "env_steps", "coverage")
 
 
 # Everything a run writes into its folder (``--overwrite`` removes exactly these).
-RUN_FILES = ("config.json", "metrics.jsonl", "metrics.csv", "coverage.png", "coverage_map.png", "disc_map.png",
+RUN_FILES = ("config.json", "run.json", "demos.npz", "metrics.jsonl", "metrics.csv", "coverage.png", "coverage_map.png", "disc_map.png",
              "checkpoints", "tb", "damaged_checkpoints")
 
 
@@ -214,6 +224,92 @@ def load_run_config(run_dir: str, rebuild: bool = False) -> Config:
             d = json.load(f)
         if rebuild and isinstance(d, dict):
             upgrade(d, strict=True)
-        return Config.from_dict(d)
+        cfg = Config.from_dict(d)
     except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as e:
         raise TrainingError(f"{cfg_path!r} is not a gcil-jax config: {e}") from None
+    if cfg.demos == DEMOS_COPY:  # the run's own copy of its demo file, wherever the run directory now is
+        cfg = dataclasses.replace(cfg, demos=os.path.join(run_dir, DEMOS_COPY))
+    return cfg
+
+
+def store_demos(out: str, cfg: Config) -> Config:
+    """``cfg`` as config.json records it: a ``--demos`` file is copied into the run directory
+    (``demos.npz``, written whole or not at all) and config.json names that copy."""
+    if not cfg.demos:
+        return cfg
+    dst = os.path.join(out, DEMOS_COPY)
+    if os.path.abspath(cfg.demos) != os.path.abspath(dst):
+        shutil.copyfile(cfg.demos, dst + ".tmp")
+        os.replace(dst + ".tmp", dst)
+    return dataclasses.replace(cfg, demos=DEMOS_COPY)
+
+
+def file_sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _git_commit() -> dict | None:
+    """The commit of the gcil-jax source tree, when it is a git checkout (None for an installed wheel)."""
+    import subprocess
+
+    src = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "-C", src, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", src, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+
+
+def provenance(devices: list | None = None) -> dict:
+    """Where and with what a run (or one resume of it) ran."""
+    import platform
+    import sys
+    from importlib import metadata
+
+    def version(name):
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return None
+
+    import jax
+
+    used = devices if devices is not None else jax.local_devices()[:1]
+    return {"at": time.strftime("%Y-%m-%d %H:%M:%S %z"),
+            "command": " ".join(shlex.quote(x) for x in [os.path.basename(sys.argv[0]) or "python"] + sys.argv[1:]),
+            "cwd": os.getcwd(), "host": socket.gethostname(), "python": platform.python_version(),
+            "versions": {n: version(n) for n in ("gcil-jax", "jax", "jaxlib", "flax", "optax", "mujoco", "mujoco-mjx",
+                                                 "orbax-checkpoint", "gymnasium-robotics")},
+            "git": _git_commit(),
+            "devices": {"platform": used[0].platform, "kind": used[0].device_kind, "count": len(used),
+                        "visible": jax.device_count()}}
+
+
+def write_run_info(out: str, devices: list | None = None, demos_source: str | None = None, resume: bool = False) -> None:
+    """``run.json``: the start's provenance (and the demo file's source and SHA-256), one
+    more entry under ``resumes`` for each resume."""
+    path = os.path.join(out, RUN_INFO)
+    info = {}
+    if resume and os.path.exists(path):
+        try:
+            with open(path, encoding="utf-8") as f:
+                info = json.load(f)
+        except (OSError, ValueError):
+            info = {}
+    now = provenance(devices)
+    if not info:  # a fresh run (or the first resume of a run made before run.json existed: start unknown)
+        info = {"gcil_jax_run": 1, "started": None if resume else now, "resumes": []}
+    if resume:
+        info.setdefault("resumes", []).append(now)
+    copy = os.path.join(out, DEMOS_COPY)
+    if demos_source and "demos" not in info and os.path.exists(copy):
+        info["demos"] = {"source": os.path.abspath(demos_source), "stored": DEMOS_COPY, "sha256": file_sha256(copy)}
+    _replace(path, lambda f: json.dump(info, f, indent=2))

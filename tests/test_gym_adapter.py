@@ -9,8 +9,20 @@ from gcil_jax.envs.gym_adapter import make
 
 
 @pytest.mark.parametrize("name", sorted(envs.REGISTRY))
-def test_passes_gymnasium_env_checker(name):
-    check_env(make(name), skip_render_check=True)
+def test_registered_ids_pass_gymnasium_env_checker_and_render(name):
+    import gymnasium
+    import gcil_jax
+
+    assert set(gcil_jax.GYM_IDS) == set(envs.REGISTRY)
+    env = gymnasium.make(gcil_jax.GYM_IDS[name], render_mode="rgb_array")
+    check_env(env.unwrapped)  # the render check included
+    obs, _ = env.reset(seed=0)
+    lo, hi = env.unwrapped.task.bounds()["obs"]
+    np.testing.assert_array_equal(env.observation_space["observation"].low, lo)
+    assert np.isfinite(lo).any() and obs["observation"] in env.observation_space["observation"]
+    frame = env.render()
+    assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8 and frame.std() > 5  # a picture, not a blank
+    env.close()
 
 
 @pytest.mark.parametrize("name", sorted(envs.REGISTRY))
@@ -34,6 +46,8 @@ def test_steps_like_the_task_and_rewards_vectorise(name):
     assert r.shape == (3,)
     np.testing.assert_array_equal(r, np.asarray(task.is_success(jnp.asarray(ag), jnp.asarray(goal)), np.float32))
     assert r[1] == 1.0 and r[2] == 0.0
+    np.testing.assert_array_equal(env.compute_terminated(ag, np.broadcast_to(goal, ag.shape), None), r == 1.0)
+    assert env.compute_truncated(ag, goal, None).tolist() == [False] * 3
 
 
 def test_terminates_at_the_goal_and_truncates_at_the_horizon():

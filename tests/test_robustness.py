@@ -290,7 +290,7 @@ def test_overwrite_removes_everything_the_old_run_wrote(trained, tmp_path):
         (d / name).write_text("old")
     (d / "notes.txt").write_text("the user's")
     run(CFG, str(d), max_iters=1, overwrite=True, progress=False, plot=False, log=lambda s: None)
-    assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "metrics.csv", "metrics.jsonl", "notes.txt"]
+    assert sorted(os.listdir(d)) == ["checkpoints", "config.json", "metrics.csv", "metrics.jsonl", "notes.txt", "run.json"]
     assert sorted(os.listdir(d / "checkpoints")) == ["2"]
     # without --overwrite (a folder holding no run) nothing but stale metrics is removed
     fresh = tmp_path / "fresh"

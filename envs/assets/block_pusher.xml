@@ -5,6 +5,9 @@
 <mujoco model="block_pusher">
   <option timestep="0.01" gravity="0 0 0" integrator="implicitfast"/>
   <worldbody>
+    <!-- rendering only (gcil-jax render): a top view and a light; no part in the physics -->
+    <light name="top_light" directional="true" pos="0 0 6" dir="0 0 -1" diffuse="0.6 0.6 0.6"/>
+    <camera name="gcil_view" pos="0 0 5.5" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <body name="agent" pos="0 0 0">
       <joint name="agent_x" type="slide" axis="1 0 0"/>
       <joint name="agent_y" type="slide" axis="0 1 0"/>

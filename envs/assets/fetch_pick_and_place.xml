@@ -22,6 +22,8 @@
       <geom size="0.025 0.025 0.025" type="box" condim="3" name="object0" material="block_mat" mass="2"/>
       <site name="object0" pos="0 0 0" size="0.02 0.02 0.02" rgba="1 0 0 1" type="sphere"/>
     </body>
+    <!-- rendering only (gcil-jax render): the table from the robot's front right -->
+    <camera name="gcil_view" pos="2.27 -0.33 1.23" xyaxes="0.743 0.669 0 -0.283 0.314 0.906" fovy="45"/>
     <light directional="true" ambient="0.2 0.2 0.2" diffuse="0.8 0.8 0.8" specular="0.3 0.3 0.3" castshadow="false" pos="0 0 4" dir="0 0 -1" name="light0"/>
   </worldbody>
   <actuator>

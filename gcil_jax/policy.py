@@ -1,0 +1,201 @@
+"""A trained policy on its own: load it from a run directory, act with it, export it.
+
+    import gcil_jax
+    pi = gcil_jax.load_policy("runs/four_rooms_goalgail_...")   # the best checkpoint, seed 0
+    action = pi.act(obs, goal)                                   # one step, or a batch [..., dim]
+    pi.export("policy.jaxexport")                                # loads with jax alone
+
+Only the actor's parameters and the observation/goal normaliser are read from the
+checkpoint (orbax partial restore): no replay buffer, no demonstrations, no training
+program, so loading takes about a second.  The run directory may be anywhere.
+
+An exported file is a serialized :mod:`jax.export` function ``(obs [B, obs_dim], goal
+[B, goal_dim]) -> action [B, act_dim]`` (float32, any batch size ``B``, the normaliser
+included), lowered for CPU and CUDA::
+
+    import jax, numpy as np
+    fn = jax.export.deserialize(open("policy.jaxexport", "rb").read())
+    action = fn.call(np.zeros((1, obs_dim), np.float32), np.zeros((1, goal_dim), np.float32))
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+from flax import serialization
+
+from gcil_jax import checkpoint as ckpt
+from gcil_jax.config import Config, make_env
+from gcil_jax.networks import Actor, Normalizer
+from gcil_jax.rundir import TrainingError, load_run_config
+
+EXPORT_PLATFORMS = ("cpu", "cuda")
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """The deterministic goal-conditioned policy of one training seed of a run.
+
+    ``act(obs, goal)`` takes raw observations and goals (one, or a batch with any leading
+    axes) and returns actions in [-1, 1]^act_dim as a NumPy array.  ``apply`` is the same
+    function on jax arrays, pure and jittable, for use inside a user's own jitted code."""
+
+    params: Any  # the actor's flax parameters
+    norm: Normalizer
+    cfg: Config
+    obs_dim: int
+    goal_dim: int
+    act_dim: int
+    info: dict  # run_dir, step, iteration, checkpoint (why this step), seed, run_coverage (the step's, mean over seeds)
+
+    @property
+    def apply(self) -> Callable[[jax.Array, jax.Array], jax.Array]:
+        actor = Actor(hidden=self.cfg.hidden, act_dim=self.act_dim, weight_init=self.cfg.net_init)
+        params, norm, clip = self.params, self.norm, self.cfg.norm_clip
+
+        def apply(obs, goal):
+            o, g = norm(jnp.asarray(obs, jnp.float32), jnp.asarray(goal, jnp.float32), clip)
+            return actor.apply({"params": params}, o, g)
+
+        return apply
+
+    @property
+    def _act(self):
+        fn = self.__dict__.get("_jitted")
+        if fn is None:
+            apply = self.apply
+
+            def noisy(obs, goal, key, noise, random_eps):
+                a = apply(obs, goal)
+                kn, ke, ku = jax.random.split(key, 3)
+                a = jnp.clip(a + noise * jax.random.normal(kn, a.shape), -1.0, 1.0)
+                rand = jax.random.uniform(ke, a.shape[:-1] + (1,)) < random_eps
+                return jnp.where(rand, jax.random.uniform(ku, a.shape, minval=-1.0, maxval=1.0), a)
+
+            fn = (jax.jit(apply), jax.jit(noisy))
+            object.__setattr__(self, "_jitted", fn)
+        return fn
+
+    def act(self, obs, goal, noise: float = 0.0, random_eps: float = 0.0, key: jax.Array | int | None = None) -> np.ndarray:
+        """Actions for ``obs`` ``[..., obs_dim]`` and ``goal`` ``[..., goal_dim]``.  With ``noise``
+        (Gaussian std) or ``random_eps`` (probability of a uniform random action), the
+        training-time exploration; these need ``key`` (a PRNG key or an int seed)."""
+        obs, goal = np.asarray(obs, np.float32), np.asarray(goal, np.float32)
+        if obs.shape[-1:] != (self.obs_dim,) or goal.shape[-1:] != (self.goal_dim,):
+            raise ValueError(f"this policy takes obs [..., {self.obs_dim}] and goal [..., {self.goal_dim}], got "
+                             f"{obs.shape} and {goal.shape}")
+        if obs.shape[:-1] != goal.shape[:-1]:
+            raise ValueError(f"obs {obs.shape} and goal {goal.shape} have different leading axes")
+        deterministic, noisy = self._act
+        if noise == 0.0 and random_eps == 0.0:
+            return np.asarray(deterministic(obs, goal))
+        if key is None:
+            raise ValueError("exploration noise needs a key: act(obs, goal, noise=..., key=0)")
+        key = jax.random.PRNGKey(key) if isinstance(key, (int, np.integer)) else key
+        return np.asarray(noisy(obs, goal, key, jnp.float32(noise), jnp.float32(random_eps)))
+
+    def export(self, path: str, platforms: tuple[str, ...] = EXPORT_PLATFORMS) -> jax.export.Exported:
+        """Write the policy as a serialized ``jax.export`` function (see the module doc)."""
+        b = jax.export.symbolic_shape("batch")
+        spec = (jax.ShapeDtypeStruct(b + (self.obs_dim,), jnp.float32),
+                jax.ShapeDtypeStruct(b + (self.goal_dim,), jnp.float32))
+        exported = jax.export.export(jax.jit(self.apply), platforms=platforms)(*spec)
+        tmp = f"{path}.tmp"
+        with open(tmp, "wb") as f:
+            f.write(exported.serialize())
+        os.replace(tmp, path)
+        return exported
+
+
+def load_exported(path: str) -> Callable[[np.ndarray, np.ndarray], jax.Array]:
+    """``(obs [B, obs_dim], goal [B, goal_dim]) -> action`` from a file :meth:`Policy.export` wrote."""
+    try:
+        with open(path, "rb") as f:
+            exported = jax.export.deserialize(bytearray(f.read()))
+    except OSError:
+        raise
+    except Exception as e:  # noqa: BLE001  (flatbuffer / version errors)
+        raise ValueError(f"{path!r} is not a jax.export file: {type(e).__name__}") from None
+    return exported.call
+
+
+def _policy_template(cfg: Config, obs_dim: int, goal_dim: int, act_dim: int) -> dict:
+    """The checkpoint subtree a policy needs, as abstract arrays with the run's seed axis."""
+    actor = Actor(hidden=cfg.hidden, act_dim=act_dim, weight_init=cfg.net_init)
+
+    def one(_):
+        p = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, obs_dim)), jnp.zeros((1, goal_dim)))["params"]
+        return {"actor": p, "norm": serialization.to_state_dict(Normalizer.create(obs_dim, goal_dim))}
+
+    shapes = jax.eval_shape(jax.vmap(one), jnp.arange(cfg.seeds))
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), shapes)
+
+
+def _read(mgr, step: int, template: dict) -> tuple[dict, dict]:
+    bad = ckpt.verify(os.path.join(str(mgr.directory), str(step)))
+    if bad is not None:
+        raise ckpt.CheckpointError(f"checkpoint step {step} is damaged: {bad}")
+    restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), template)
+    try:
+        out = mgr.restore(step, args=ocp.args.Composite(
+            state=ocp.args.PyTreeRestore(template, restore_args=restore_args, partial_restore=True),
+            meta=ocp.args.JsonRestore()))
+    except Exception as e:  # noqa: BLE001  (a damaged step saved without a manifest, a foreign one)
+        raise ckpt.CheckpointError(f"checkpoint step {step} cannot be read: {ckpt._first_line(e)}") from None
+    want = dict(jax.tree_util.tree_flatten_with_path(template)[0])
+    for path, x in jax.tree_util.tree_flatten_with_path(out["state"])[0]:
+        if path in want and np.shape(x) != tuple(want[path].shape):
+            raise ckpt.CheckpointError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, "
+                                       f"this run's config needs {tuple(want[path].shape)}")
+    return out["state"], dict(out["meta"])
+
+
+def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 0, log=None) -> Policy:
+    """The policy of training seed ``seed_index`` (0 = the run's first seed) from one of a run
+    directory's checkpoints: "best" (highest evaluation coverage; a damaged one falls back to
+    the newest intact), "latest" or a step number."""
+    cfg = load_run_config(run_dir)
+    if not 0 <= seed_index < cfg.seeds:
+        raise ValueError(f"--seed-index {seed_index}: this run trained {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
+                         f"(indices 0..{cfg.seeds - 1})")
+    ckpt_dir = os.path.join(run_dir, "checkpoints")
+    if not ckpt.saved_steps(ckpt_dir):
+        raise TrainingError(f"{run_dir!r} holds no checkpoint")
+    env = make_env(cfg)
+    template = _policy_template(cfg, env.obs_dim, env.goal_dim, env.act_dim)
+    mgr = ckpt.manager(ckpt_dir)
+    try:
+        step, why = ckpt.pick_step(mgr, checkpoint)
+        try:
+            state, meta = _read(mgr, step, template)
+        except ckpt.CheckpointError as e:
+            if checkpoint != "best":
+                raise
+            if log is not None:
+                log(f"warning: {e}")
+            for s in sorted((s for s in mgr.all_steps() if s != step), reverse=True):
+                try:
+                    state, meta = _read(mgr, s, template)
+                except ckpt.CheckpointError as e2:
+                    if log is not None:
+                        log(f"warning: {e2}")
+                    continue
+                step, why = s, "the newest intact one"
+                break
+            else:
+                raise ckpt.CheckpointError(f"no intact checkpoint in {ckpt_dir!r}") from None
+        coverage = mgr.metrics(step)
+    finally:
+        mgr.close()
+    one = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), state)
+    norm = serialization.from_state_dict(Normalizer.create(env.obs_dim, env.goal_dim), one["norm"])
+    info = {"run_dir": os.path.abspath(run_dir), "step": step, "iteration": meta.get("iteration"),
+            "checkpoint": why, "seed": cfg.seed + seed_index,
+            "run_coverage": None if not coverage else float(coverage["coverage"])}
+    return Policy(params=one["actor"], norm=norm, cfg=cfg, obs_dim=env.obs_dim, goal_dim=env.goal_dim,
+                  act_dim=env.act_dim, info=info)
