@@ -44,8 +44,11 @@ class GoalEnvAdapter(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, task="four_rooms", render_mode: str | None = None, width: int = 320, height: int = 320,
-                 **options):
+                 version: int | None = None, **options):
         task = make_task(task, **options) if isinstance(task, str) else task
+        if version is not None and version != task.version:  # e.g. a Minari dataset's recorded task version
+            raise ValueError(f"{task.name} version {version} was asked for; these options give version {task.version}"
+                             f"{getattr(task, 'VERSION_NOTE', '')}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: this env renders rgb_array frames only")
         self.task, self.render_mode, self._size = task, render_mode, (int(width), int(height))

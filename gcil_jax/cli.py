@@ -163,7 +163,10 @@ def parser() -> argparse.ArgumentParser:
         m.add_argument(f"--{flag_name(f.name)}", type=_field_type(f), default=None, metavar=_metavar(f),
                        help=f"{f.metadata['help']} (default {_default_text(f)})")
     m.add_argument("--n", type=_field_type(FIELDS["n_demos"]), default=20, help="number of demonstrations (default 20)")
-    m.add_argument("--out", default="demos.npz", help="output file (default demos.npz)")
+    m.add_argument("--out", default=None, help="output file (default demos.npz; with --minari none unless given)")
+    m.add_argument("--minari", default=None, metavar="DATASET_ID",
+                   help="also write a local Minari dataset (e.g. gcil_jax/four_rooms/expert-v0; in "
+                        "$MINARI_DATASETS_PATH or ~/.minari/datasets); train from it with --demos minari:DATASET_ID")
     m.add_argument("--seed", type=int, default=0, help="goal-sampling seed (default 0)")
     m.add_argument("--state-only", action="store_true", help="omit the actions")
     m.add_argument("--eps", type=_field_type(FIELDS["demo_eps"]), default=None, help="sub-optimal expert: probability of a uniform random action")
@@ -467,7 +470,17 @@ def cmd_demos(a) -> int:
     foreign = foreign_options(a.env, given)
     if foreign:
         raise ValueError("; ".join(foreign))
-    _check_out(a.out, folder=False)
+    out = a.out if a.out is not None or a.minari is not None else "demos.npz"
+    if out is not None:
+        _check_out(out, folder=False)
+    if a.minari is not None and a.state_only:
+        raise ValueError("--minari with --state-only: Minari episodes hold actions; write the dataset with them and "
+                         "train state-only with --disc-input sg or ssg (the actions are then never read)")
+    if a.minari is not None:
+        try:
+            import minari  # noqa: F401
+        except ImportError:
+            raise ValueError("--minari needs Minari: pip install 'gcil-jax[minari]'") from None
     from gcil_jax import demos as dm
 
     env = make_env(Config(env=a.env, **given))
@@ -475,12 +488,18 @@ def cmd_demos(a) -> int:
     e = a.eps if a.eps is not None else e
     sig = a.sigma if a.sigma is not None else sig
     eps = dm.generate(env, a.n, seed=a.seed, eps=e, sigma=sig)
-    dm.save(a.out, env, eps, include_actions=not a.state_only)
+    where = []
+    if out is not None:
+        dm.save(out, env, eps, include_actions=not a.state_only)
+        where.append(out)
+    if a.minari is not None:
+        dm.save_minari(a.minari, env, eps)
+        where.append(f"the Minari dataset {a.minari} (--demos minari:{a.minari})")
     import numpy as np
 
     succ = np.asarray(env.is_success(eps.ag[np.arange(a.n), eps.length], eps.goal)).mean()
     noise = f", eps {e}, sigma {sig}" if (e or sig) else ""
-    print(f"wrote {a.n} {a.env} demonstrations to {a.out} (mean length {float(np.mean(eps.length)):.1f}, "
+    print(f"wrote {a.n} {a.env} demonstrations to {' and '.join(where)} (mean length {float(np.mean(eps.length)):.1f}, "
           f"success {succ:.2f}{noise})")
     return 0
 

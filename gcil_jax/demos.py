@@ -8,6 +8,7 @@ with a message naming the key and what is wrong.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import jax
@@ -118,13 +119,105 @@ def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True)
         np.savez(f, **arrays)
 
 
+MINARI = "minari:"  # --demos minari:DATASET_ID
+
+
+def save_minari(dataset_id: str, env: GoalEnv, demos: Episodes, author: str = "gcil-jax scripted expert") -> str:
+    """``demos`` as a local Minari dataset (goal-env dict observations; reward = success) on
+    the task's Gymnasium id; returns the dataset's folder."""
+    import warnings
+
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    import gcil_jax
+
+    gym_id = gcil_jax.GYM_IDS[env.name]
+    gcil_jax.register_gymnasium()
+    import gymnasium
+
+    spec = gymnasium.spec(gym_id)
+    spec = dataclasses.replace(spec, kwargs={**spec.kwargs, "version": env.version})
+    obs, ag, goal = np.asarray(demos.obs), np.asarray(demos.ag), np.asarray(demos.goal)
+    acts, lengths = np.asarray(demos.actions), np.asarray(demos.length)
+    success = np.asarray(env.is_success(jnp.asarray(ag), jnp.asarray(goal)[:, None]))  # (n, T + 1)
+    buffers = []
+    for i, L in enumerate(lengths.tolist()):
+        r = success[i, 1: L + 1].astype(np.float64)
+        buffers.append(EpisodeBuffer(
+            id=i, observations={"observation": obs[i, : L + 1], "achieved_goal": ag[i, : L + 1],
+                                "desired_goal": np.repeat(goal[i][None], L + 1, 0)},
+            actions=acts[i, :L], rewards=r.tolist(), terminations=[False] * (L - 1) + [bool(r[-1])],
+            truncations=[False] * (L - 1) + [not bool(r[-1])]))
+    with warnings.catch_warnings():  # minari warns about metadata it leaves unset (code permalink, scores)
+        warnings.simplefilter("ignore")
+        try:
+            ds = minari.create_dataset_from_buffers(dataset_id, buffers, env=spec, algorithm_name=author,
+                                                    author="gcil-jax", author_email="none",
+                                                    code_permalink="none", data_format="hdf5",
+                                                    description=f"{len(buffers)} {env.name} demonstrations "
+                                                                f"(task version {env.version}) written by gcil-jax demos")
+        except ValueError as e:  # a malformed or existing id
+            raise DemoFileError(f"Minari dataset {dataset_id!r}: {' '.join(str(e).split())}") from None
+    return str(ds.spec.data_path if hasattr(ds.spec, "data_path") else dataset_id)
+
+
+def _read_minari(dataset_id: str, env: GoalEnv) -> dict[str, np.ndarray]:
+    """A local Minari dataset of goal-env episodes as the arrays of a demo file."""
+    try:
+        import minari
+    except ImportError:
+        raise DemoFileError("--demos minari:...: Minari is not installed (pip install 'gcil-jax[minari]')") from None
+    try:
+        ds = minari.load_dataset(dataset_id)
+    except Exception as e:  # noqa: BLE001  (not found, damaged, bad id)
+        raise DemoFileError(f"Minari dataset {dataset_id!r} cannot be loaded ({' '.join(str(e).split())[:200]}); "
+                            "list the local ones with `minari list local`, fetch one with `minari download ID`") from None
+    spec = ds.spec.env_spec
+    name = env.name
+    if spec is not None:
+        import gcil_jax
+
+        by_id = {v: k for k, v in gcil_jax.GYM_IDS.items()}
+        name = by_id.get(spec.id, spec.kwargs.get("task") if spec.kwargs else None) or spec.id
+    T = env.horizon
+    states, actions, goals, lengths = [], [], [], []
+    for ep in ds.iterate_episodes():
+        o = ep.observations
+        if not isinstance(o, dict) or not {"observation", "desired_goal"} <= set(o):
+            raise DemoFileError(f"Minari dataset {dataset_id!r}: episodes need goal-env dict observations "
+                                "(observation, achieved_goal, desired_goal)")
+        s, a = np.asarray(o["observation"]), np.asarray(ep.actions)
+        L = len(a)
+        if s.ndim != 2 or len(s) != L + 1 or not 1 <= L <= T:
+            raise DemoFileError(f"Minari dataset {dataset_id!r}, episode {ep.id}: {L} steps and {len(s)} observations; "
+                                f"{env.name} demos need 1 to {T} steps and one observation more")
+        states.append(np.concatenate([s, np.repeat(s[-1:], T - L, 0)]))
+        actions.append(np.concatenate([a, np.zeros((T - L,) + a.shape[1:], a.dtype)]) if a.ndim == 2 else a)
+        goals.append(np.asarray(o["desired_goal"])[0])
+        lengths.append(L)
+    if not lengths:
+        raise DemoFileError(f"Minari dataset {dataset_id!r} holds no episodes")
+    data = {"states": np.stack(states), "goals": np.stack(goals), "lengths": np.asarray(lengths, np.int64),
+            "env": np.asarray(name)}
+    if all(a.ndim == 2 for a in actions):
+        data["actions"] = np.stack(actions)
+    if spec is not None and spec.kwargs and "version" in spec.kwargs:
+        data["version"] = np.asarray(int(spec.kwargs["version"]))
+    return data
+
+
 def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "this method") -> tuple[Episodes, bool]:
-    """Read and validate a demo file for ``env``; returns (episodes, has_actions)."""
-    if os.path.isdir(path):
-        raise DemoFileError(f"demo file {path!r} is a folder; give the .npz file (gcil-jax demos writes one)")
-    if not os.path.exists(path):
-        raise DemoFileError(f"demo file {path!r} does not exist")
-    data = _read_npz(path)
+    """Read and validate a demo file (or ``minari:DATASET_ID``, a local Minari dataset) for
+    ``env``; returns (episodes, has_actions)."""
+    if path.startswith(MINARI):
+        data = _read_minari(path[len(MINARI):], env)
+    else:
+        if os.path.isdir(path):
+            raise DemoFileError(f"demo file {path!r} is a folder; give the .npz file (gcil-jax demos writes one)")
+        if not os.path.exists(path):
+            raise DemoFileError(f"demo file {path!r} does not exist")
+        data = _read_npz(path)
     for k in ("states", "goals", "lengths", "env"):
         if k not in data:
             raise DemoFileError(f"demo file {path!r} lacks key {k!r} (has: {', '.join(sorted(data)) or 'nothing'})")
@@ -177,6 +270,19 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
                    actions=jnp.asarray(actions, jnp.float32), goal=jnp.asarray(goals, jnp.float32),
                    length=jnp.asarray(lengths, jnp.int32))
     return eps, has_actions
+
+
+def write_arrays(path: str, data: dict[str, np.ndarray]) -> None:
+    """A demo file from arrays as :func:`load` reads them (whole or not at all)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(f, **data)
+    os.replace(tmp, path)
+
+
+def read_arrays(source: str, env: GoalEnv) -> dict[str, np.ndarray]:
+    """The raw arrays of a demo file or a ``minari:`` dataset (unvalidated: :func:`load` checks)."""
+    return _read_minari(source[len(MINARI):], env) if source.startswith(MINARI) else _read_npz(source)
 
 
 def _read_npz(path: str) -> dict[str, np.ndarray]:

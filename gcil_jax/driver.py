@@ -201,7 +201,7 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
                 remove_run_files(out, ("metrics.jsonl", "metrics.csv"))
             mgr = ckpt.manager(ckpt_dir)
         with open(os.path.join(out, "config.json"), "w") as f:
-            f.write(store_demos(out, cfg).to_json())
+            f.write(store_demos(out, cfg, env).to_json())
         write_run_info(out, sharding.seed_devices(cfg), demos_source=demos_source, resume=resume)
         return _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev,
                      tensorboard, progress, log, plot, stop_when)

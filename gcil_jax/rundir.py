@@ -232,13 +232,18 @@ def load_run_config(run_dir: str, rebuild: bool = False) -> Config:
     return cfg
 
 
-def store_demos(out: str, cfg: Config) -> Config:
-    """``cfg`` as config.json records it: a ``--demos`` file is copied into the run directory
-    (``demos.npz``, written whole or not at all) and config.json names that copy."""
+def store_demos(out: str, cfg: Config, env=None) -> Config:
+    """``cfg`` as config.json records it: a ``--demos`` file (or ``minari:`` dataset, as a demo
+    file) is copied into the run directory (``demos.npz``, written whole or not at all) and
+    config.json names that copy."""
     if not cfg.demos:
         return cfg
     dst = os.path.join(out, DEMOS_COPY)
-    if os.path.abspath(cfg.demos) != os.path.abspath(dst):
+    from gcil_jax import demos as dm
+
+    if cfg.demos.startswith(dm.MINARI):
+        dm.write_arrays(dst, dm.read_arrays(cfg.demos, env))
+    elif os.path.abspath(cfg.demos) != os.path.abspath(dst):
         shutil.copyfile(cfg.demos, dst + ".tmp")
         os.replace(dst + ".tmp", dst)
     return dataclasses.replace(cfg, demos=DEMOS_COPY)
@@ -311,5 +316,5 @@ def write_run_info(out: str, devices: list | None = None, demos_source: str | No
         info.setdefault("resumes", []).append(now)
     copy = os.path.join(out, DEMOS_COPY)
     if demos_source and "demos" not in info and os.path.exists(copy):
-        info["demos"] = {"source": os.path.abspath(demos_source), "stored": DEMOS_COPY, "sha256": file_sha256(copy)}
+        info["demos"] = {"source": demos_source if demos_source.startswith("minari:") else os.path.abspath(demos_source), "stored": DEMOS_COPY, "sha256": file_sha256(copy)}
     _replace(path, lambda f: json.dump(info, f, indent=2))
