@@ -120,9 +120,14 @@ def parser() -> argparse.ArgumentParser:
                         "(without it such an --out is refused)")
     r.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run in DIR from its newest intact checkpoint (its config.json is used; "
-                        "only --total-steps, --devices, --tensorboard and --no-progress may change, other flags "
+                        "only --total-steps, --devices, --tensorboard, --wandb and --no-progress may change, other flags "
                         "must agree with it)")
     r.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events to DIR/tb")
+    r.add_argument("--wandb", default=None, choices=("offline", "online"),
+                   help="also log to Weights & Biases (pip install 'gcil-jax[wandb]'): offline writes DIR/wandb "
+                        "without a network (upload later with wandb sync), online streams; resumes continue the "
+                        "same W&B run")
+    r.add_argument("--wandb-project", default="gcil-jax", metavar="NAME", help="W&B project (default gcil-jax)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
     add_config_flags(t)
 
@@ -310,7 +315,7 @@ def _train_config(a: argparse.Namespace) -> Config:
     return cfg
 
 
-RESUME_MAY_CHANGE = ("total_steps", "devices")  # besides --tensorboard and --no-progress
+RESUME_MAY_CHANGE = ("total_steps", "devices")  # besides --tensorboard, --wandb and --no-progress
 
 
 def _shown(v) -> str:
@@ -341,7 +346,7 @@ def _resume_config(a: argparse.Namespace) -> Config:
               if k not in RESUME_MAY_CHANGE and v != getattr(cfg, k)]
     if differ:
         raise ValueError(f"--resume keeps the run's config; these flags contradict it: {'; '.join(differ)}. "
-                         f"Only {', '.join('--' + flag_name(k) for k in RESUME_MAY_CHANGE)}, --tensorboard and "
+                         f"Only {', '.join('--' + flag_name(k) for k in RESUME_MAY_CHANGE)}, --tensorboard, --wandb and "
                          "--no-progress may change on resume; start a new run (--out) for the rest")
     total = flags.get("total_steps")
     if total is not None and total != cfg.total_steps:
@@ -389,7 +394,8 @@ def cmd_train(a) -> int:
 
     print(f"run directory: {out}", flush=True)
     # a bar only on a terminal; a line per evaluation always (pipes, tee, nohup and CI get those alone)
-    res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard,
+    res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard, wandb=a.wandb,
+              wandb_project=a.wandb_project,
               progress=not a.no_progress and sys.stdout.isatty(), overwrite=a.overwrite)
     return 130 if res.status == "interrupted" else 0
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import os
 import shutil
 import signal
@@ -111,21 +112,66 @@ class _StopOnSignal:
             signal.signal(s, h)
 
 
-def _log_iteration(cfg: Config, out: str, rows: list[dict], writer, plot: bool) -> None:
-    """The newest metrics row to metrics.jsonl/.csv, TensorBoard and the coverage curve."""
-    row = rows[-1]
+class Trackers:
+    """Where each metrics row goes besides the run directory's files: TensorBoard events
+    (``DIR/tb``) and, with ``wandb`` ("offline" or "online"), a Weights & Biases run (files in
+    ``DIR/wandb``; one W&B run per run directory, continued on resume; its id is kept in
+    ``DIR/wandb/gcil_run_id``).  Offline runs need no network; ``wandb sync`` uploads them."""
+
+    def __init__(self, cfg: Config, out: str, tensorboard: bool, wandb: str | None, wandb_project: str):
+        self.tb = self.wb = None
+        if tensorboard:
+            from tensorboardX import SummaryWriter
+
+            self.tb = SummaryWriter(os.path.join(out, "tb"))
+        if wandb:
+            try:
+                import wandb as wb
+            except ImportError:
+                raise TrainingError("--wandb needs Weights & Biases: pip install 'gcil-jax[wandb]'") from None
+            d = os.path.join(out, "wandb")
+            os.makedirs(d, exist_ok=True)
+            id_file = os.path.join(d, "gcil_run_id")
+            if os.path.exists(id_file):
+                with open(id_file) as f:
+                    run_id = f.read().strip()
+            else:
+                import uuid
+
+                run_id = uuid.uuid4().hex[:12]
+                with open(id_file, "w") as f:
+                    f.write(run_id)
+            self.wb = wb.init(project=wandb_project, dir=out, mode=wandb, id=run_id, resume="allow",
+                              name=os.path.basename(os.path.abspath(out)), config=json.loads(cfg.to_json()))
+
+    def log(self, cfg: Config, row: dict) -> None:
+        step = row["env_steps"] if cfg.uses_env else row["updates"]
+        if self.tb is not None:
+            for k, v in row.items():
+                if k != "iteration":
+                    self.tb.add_scalar(k, v, step)
+            self.tb.flush()
+        if self.wb is not None:
+            self.wb.log({k: v for k, v in row.items()}, step=step)
+
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.close()
+        if self.wb is not None:
+            self.wb.finish()
+
+
+def _log_iteration(cfg: Config, out: str, rows: list[dict], trackers: Trackers, plot: bool) -> None:
+    """The newest metrics row to metrics.jsonl/.csv, the trackers and the coverage curve."""
     append_row(out, rows)
-    if writer is not None:
-        for k, v in row.items():
-            if k != "iteration":
-                writer.add_scalar(k, v, row["env_steps"] if cfg.uses_env else row["updates"])
-        writer.flush()
+    trackers.log(cfg, rows[-1])
     if plot:
         coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
 
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
-        tensorboard: bool = False, progress: bool = True, log: Callable[[str], None] = functools.partial(print, flush=True),
+        tensorboard: bool = False, wandb: str | None = None, wandb_project: str = "gcil-jax", progress: bool = True,
+        log: Callable[[str], None] = functools.partial(print, flush=True),
         plot: bool = True, stop_when: Callable[[dict], bool] | None = None, overwrite: bool = False) -> RunResult:
     """Train ``cfg`` into run directory ``out`` (continuing it when ``resume``).
 
@@ -153,12 +199,15 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         if not resume and old_run and not overwrite:
             raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
                                 "replace it with --overwrite, or give another --out")
-        return _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when, overwrite)
+        if wandb not in (None, "offline", "online"):
+            raise ValueError(f"--wandb {wandb!r}: give offline or online")
+        trackers = (tensorboard, wandb, wandb_project)
+        return _run_locked(cfg, out, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite)
     finally:
         lock.release()
 
 
-def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, stop_when, overwrite) -> RunResult:
+def _run_locked(cfg, out, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite) -> RunResult:
     # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
     # all come before anything in ``out`` is deleted or rewritten
     ckpt_dir = os.path.join(out, "checkpoints")
@@ -204,7 +253,7 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
             f.write(store_demos(out, cfg, env).to_json())
         write_run_info(out, sharding.seed_devices(cfg), demos_source=demos_source, resume=resume)
         return _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev,
-                     tensorboard, progress, log, plot, stop_when)
+                     trackers, progress, log, plot, stop_when)
     finally:
         if mgr is not None:
             try:
@@ -214,13 +263,9 @@ def _run_locked(cfg, out, resume, max_iters, tensorboard, progress, log, plot, s
                 pass
 
 
-def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev, tensorboard, progress,
+def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev, trackers, progress,
           log, plot, stop_when) -> RunResult:
-    writer = None
-    if tensorboard:
-        from tensorboardX import SummaryWriter
-
-        writer = SummaryWriter(os.path.join(out, "tb"))
+    writer = Trackers(cfg, out, *trackers)
 
     stop = _StopOnSignal()
     bar = _progress(progress, n_iters * cfg.chunks_per_iter, meta["iteration"] * cfg.chunks_per_iter + meta["chunk"])
@@ -294,8 +339,7 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
     finally:
         bar.close()
         stop.restore()
-        if writer is not None:
-            writer.close()
+        writer.close()
     if status == "interrupted":
         log(f"interrupted: checkpoint saved; continue with: gcil-jax train --resume {out}")
     return RunResult(rows=rows, learner=learner, status=status)

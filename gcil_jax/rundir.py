@@ -9,6 +9,7 @@
     coverage.png       coverage curve (per seed and mean)
     checkpoints/       orbax checkpoints of the full learner state (each with its metrics rows)
     tb/                TensorBoard events (with --tensorboard)
+    wandb/             Weights & Biases files (with --wandb offline|online)
     run.lock           held while a process writes the run (its PID and host)
 """
 from __future__ import annotations
@@ -39,7 +40,7 @@ ROW_KEYS = ("iteration", "env_steps", "coverage")
 
 # Everything a run writes into its folder (``--overwrite`` removes exactly these).
 RUN_FILES = ("config.json", "run.json", "demos.npz", "metrics.jsonl", "metrics.csv", "coverage.png", "coverage_map.png", "disc_map.png",
-             "checkpoints", "tb", "damaged_checkpoints")
+             "checkpoints", "tb", "wandb", "damaged_checkpoints")
 
 
 def read_rows(path: str, tolerant: bool = False) -> list[dict]:

@@ -161,3 +161,24 @@ def test_render_writes_a_video_with_one_frame_per_step(run_from_file, tmp_path, 
         assert main(["render", run, *bad, "--no-compile-cache"]) == 1
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and what in err, err
+
+
+def test_wandb_offline_mirrors_the_metrics_rows(tmp_path, monkeypatch):
+    """An offline W&B run (no network) gets every metrics row; a resume continues the same W&B run."""
+    from gcil_jax.driver import run
+
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    out = tmp_path / "run"
+    cfg = tiny(algo="her", seeds=2)  # the resume tests' program (one persistent-cache entry)
+    res = run(cfg, str(out), max_iters=1, wandb="offline", progress=False, plot=False, log=lambda s: None)
+    run_id = (out / "wandb" / "gcil_run_id").read_text()
+    runs = sorted((out / "wandb").glob(f"offline-run-*-{run_id}"))
+    assert len(runs) == 1
+    data = (runs[0] / f"run-{run_id}.wandb").read_bytes()
+    for key in ("coverage", "critic_loss", "env_steps_per_s"):
+        assert key.encode() in data, key
+    run(cfg, str(out), resume=True, wandb="offline", progress=False, plot=False, log=lambda s: None)
+    assert (out / "wandb" / "gcil_run_id").read_text() == run_id
+    assert len(list((out / "wandb").glob(f"offline-run-*-{run_id}"))) >= 1 and res.rows
+    with pytest.raises(ValueError, match="offline or online"):
+        run(cfg, str(tmp_path / "x"), wandb="yes", progress=False, plot=False, log=lambda s: None)
