@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | demos | plot | bench | experiment | compare``."""
+"""Command line: ``gcil-jax train | eval | export | render | demos | plot | bench | experiment | compare``."""
 from __future__ import annotations
 
 import argparse
