@@ -84,7 +84,7 @@ class GoalEnvAdapter(gym.Env):
         goal = self._sample_goal(key) if goal is None else jnp.asarray(goal, jnp.float32)
         self._state = self._reset_to(key, goal)
         obs = self._obs()
-        self._path = [obs["observation"]]
+        self._path = [obs["observation"]] if self.render_mode else []
         return obs, {"is_success": bool(self._state.success)}
 
     def step(self, action):
@@ -93,7 +93,8 @@ class GoalEnvAdapter(gym.Env):
         self._state, view = self._step_view(self._state, np.asarray(action, np.float32))
         o, ag, g, success, t = jax.device_get(view)
         obs = self._obs((o, ag, g))
-        self._path.append(obs["observation"])
+        if self.render_mode:  # the path drawn behind the agent
+            self._path.append(obs["observation"])
         success = bool(success)
         truncated = int(t) >= self.task.horizon and not success
         return obs, float(success), success, truncated, {"is_success": success}

@@ -76,31 +76,43 @@ class FrameRenderer:
         return renderer.render().copy()
 
     # ------------------------------------------------------------------ Four Rooms
-    def _four_rooms_frame(self, state, path) -> np.ndarray:
+    def _init_four_rooms(self):
+        """The map's pixels, once: walls drawn, each pixel's world coordinates kept."""
         from gcil_jax.envs import four_rooms as fr
 
         H, W = self.height, self.width
-        lo, span = -fr.OFFSET - 0.5, float(fr.GRID)  # the map [-20.5, 4.5]^2
-
-        def px(p):  # world (x, y) -> pixel (column, row); y up
-            p = np.asarray(p, np.float64)
-            return (p[..., 0] - lo) / span * W, (1.0 - (p[..., 1] - lo) / span) * H
-
+        self._lo, self._span = -fr.OFFSET - 0.5, float(fr.GRID)  # the map [-20.5, 4.5]^2
         ys, xs = np.mgrid[0:H, 0:W]
-        wx = lo + (xs + 0.5) / W * span
-        wy = lo + (1.0 - (ys + 0.5) / H) * span
-        cells = np.clip(np.floor(np.stack([wx, wy], -1) + 0.5).astype(int) + fr.OFFSET, 0, fr.GRID - 1)
-        img = np.full((H, W, 3), 245, np.uint8)
-        img[fr.WALLS[cells[..., 0], cells[..., 1]]] = (60, 60, 70)
-        goal, obs = np.asarray(state.goal), np.asarray(state.obs)
-        near = (wx - goal[0]) ** 2 + (wy - goal[1]) ** 2 < fr.SUCCESS_DIST ** 2
+        self._wx = self._lo + (xs + 0.5) / W * self._span
+        self._wy = self._lo + (1.0 - (ys + 0.5) / H) * self._span
+        cells = np.clip(np.floor(np.stack([self._wx, self._wy], -1) + 0.5).astype(int) + fr.OFFSET, 0, fr.GRID - 1)
+        self._map = np.full((H, W, 3), 245, np.uint8)
+        self._map[fr.WALLS[cells[..., 0], cells[..., 1]]] = (60, 60, 70)
+        cell = W / self._span
+        self._dot = _disc(max(1.0, 0.12 * cell))  # a path point
+        self._agent = _disc(max(2.0, 0.35 * cell))
+        self._fr = fr
+
+    def _stamp(self, img, points, disc, colour):
+        """Draw ``disc`` (pixel offsets) at each world point of ``points`` [n, 2]."""
+        p = np.asarray(points, np.float64).reshape(-1, 2)
+        col = ((p[:, 0] - self._lo) / self._span * self.width).astype(int)
+        row = ((1.0 - (p[:, 1] - self._lo) / self._span) * self.height).astype(int)
+        r = (row[:, None] + disc[0][None]).ravel()
+        c = (col[:, None] + disc[1][None]).ravel()
+        ok = (r >= 0) & (r < self.height) & (c >= 0) & (c < self.width)
+        img[r[ok], c[ok]] = colour
+
+    def _four_rooms_frame(self, state, path) -> np.ndarray:
+        if not hasattr(self, "_map"):
+            self._init_four_rooms()
+        img = self._map.copy()
+        goal = np.asarray(state.goal)
+        near = (self._wx - goal[0]) ** 2 + (self._wy - goal[1]) ** 2 < self._fr.SUCCESS_DIST ** 2
         img[near] = (img[near] * 0.4 + np.array([40, 190, 70]) * 0.6).astype(np.uint8)
-        cell = W / span
-        for p in path or []:
-            c, r = px(np.asarray(p)[:2])
-            img[(xs - c) ** 2 + (ys - r) ** 2 < max(1.0, 0.12 * cell) ** 2] = (230, 140, 60)
-        c, r = px(obs[:2])
-        img[(xs - c) ** 2 + (ys - r) ** 2 < max(2.0, 0.35 * cell) ** 2] = (210, 40, 40)
+        if path:
+            self._stamp(img, np.asarray(path)[:, :2], self._dot, (230, 140, 60))
+        self._stamp(img, np.asarray(state.obs)[:2], self._agent, (210, 40, 40))
         return img
 
     def __call__(self, state, path=None) -> np.ndarray:
@@ -112,3 +124,11 @@ class FrameRenderer:
         if self._mj is not None:
             self._mj[1].close()
             self._mj = None
+
+
+def _disc(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column offsets of the pixels within ``radius`` of a centre pixel."""
+    r = int(np.ceil(radius))
+    dy, dx = np.mgrid[-r: r + 1, -r: r + 1]
+    inside = dy ** 2 + dx ** 2 < radius ** 2
+    return dy[inside], dx[inside]

@@ -41,11 +41,8 @@ def _first_line(e: BaseException) -> str:
 
 
 def _file_hash(path: str) -> str:
-    h = hashlib.blake2b(digest_size=16)
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+        return hashlib.file_digest(f, lambda: hashlib.blake2b(digest_size=16)).hexdigest()
 
 
 def _step_files(step_dir: str) -> list[str]:
@@ -159,6 +156,32 @@ def pick_step(mgr: ocp.CheckpointManager, which: str | int) -> tuple[int, str]:
     return step, "as asked"
 
 
+def read_state(mgr: ocp.CheckpointManager, step: int, abstract: Any, partial: bool = False) -> tuple[Any, dict]:
+    """(state dict, meta) of one saved step, read into ``abstract`` (shape/dtype structs of the
+    learner's state dict, or with ``partial`` of a subtree of it, such as the actor and the
+    normaliser alone).  The step's files are checked against its manifest first, and every
+    array read back against the shape asked for."""
+    bad = verify(os.path.join(str(mgr.directory), str(step)))
+    if bad is not None:
+        raise CheckpointError(f"checkpoint step {step} is damaged: {bad}")
+    if partial:
+        restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), abstract)
+        args = ocp.args.PyTreeRestore(abstract, restore_args=restore_args, partial_restore=True)
+    else:
+        args = ocp.args.StandardRestore(abstract)
+    try:
+        out = mgr.restore(step, args=ocp.args.Composite(state=args, meta=ocp.args.JsonRestore()))
+    except Exception as e:  # a damaged step saved without a manifest, or a foreign one
+        raise CheckpointError(f"checkpoint step {step} cannot be read: {_first_line(e)}") from None
+    # orbax reads host-saved arrays back at whatever shape they were written: check them here
+    want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])
+    for path, x in jax.tree_util.tree_flatten_with_path(out["state"])[0]:
+        if path in want and np.shape(x) != tuple(want[path].shape):
+            raise CheckpointError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, this "
+                                  f"run's learner needs {tuple(want[path].shape)} (another seed count or buffer size?)")
+    return out["state"], dict(out["meta"])
+
+
 def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
             seeds: int | None = None) -> tuple[Any, dict]:
     """Restore into the structure of ``template`` (a freshly initialised learner).  With
@@ -167,31 +190,31 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
     step = mgr.latest_step() if step is None else step
     if step is None:
         raise CheckpointError(f"no checkpoint in {str(mgr.directory)!r}")
-    bad = verify(os.path.join(str(mgr.directory), str(step)))
-    if bad is not None:
-        raise CheckpointError(f"checkpoint step {step} is damaged: {bad}")
     target = serialization.to_state_dict(template)
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
     if seeds is not None:
         abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct((seeds,) + a.shape[1:], a.dtype), abstract)
-    try:
-        out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                        meta=ocp.args.JsonRestore()))
-    except Exception as e:  # a damaged step saved without a manifest, or a foreign one
-        raise CheckpointError(f"checkpoint step {step} cannot be read: {_first_line(e)}") from None
-    state = out["state"]
-    # orbax reads host-saved arrays back at whatever shape they were written: check them here
-    want = dict(jax.tree_util.tree_flatten_with_path(abstract)[0])
-    for path, x in jax.tree_util.tree_flatten_with_path(state)[0]:
-        if path in want and np.shape(x) != tuple(want[path].shape):
-            raise CheckpointError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, this "
-                             f"run's learner needs {tuple(want[path].shape)} (another seed count or buffer size?)")
+    state, meta = read_state(mgr, step, abstract)
     if seeds is not None:
         state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
     restored = serialization.from_state_dict(template, state)
     # on the template's devices (a run's seeds may be split over several)
     restored = jax.tree.map(lambda t, x: jax.device_put(x, t.sharding), template, restored)
-    return restored, dict(out["meta"])
+    return restored, meta
+
+
+def _newest_intact(mgr: ocp.CheckpointManager, read: Callable[[int], Any], skip: int | None = None):
+    """(read(step), step, faults of the newer damaged steps) for the newest step that reads
+    back intact (``skip``: a step already found damaged); none raises naming every fault."""
+    faults = []
+    for step in sorted(mgr.all_steps(), reverse=True):
+        if step == skip:
+            continue
+        try:
+            return read(step), step, faults
+        except CheckpointError as e:
+            faults.append(str(e))
+    raise CheckpointError(f"no intact checkpoint in {str(mgr.directory)!r}: " + "; ".join(faults))
 
 
 def restore_intact(mgr: ocp.CheckpointManager, template: Any, seeds: int | None = None,
@@ -199,18 +222,35 @@ def restore_intact(mgr: ocp.CheckpointManager, template: Any, seeds: int | None 
     """The newest step that reads back intact: (learner, meta, step, damaged steps newer than
     it).  Each damaged step is reported through ``log``; none intact raises
     :class:`CheckpointError` naming every step's fault."""
-    steps = sorted(mgr.all_steps(), reverse=True)
-    if not steps:
+    if not mgr.all_steps():
         raise CheckpointError(f"no checkpoint in {str(mgr.directory)!r}")
-    faults = []
-    for step in steps:
+    (learner, meta), step, faults = _newest_intact(mgr, lambda s: restore(mgr, template, s, seeds=seeds))
+    if log is not None:
+        for f in faults:
+            log(f"warning: {f}")
+    newer = sorted((s for s in mgr.all_steps() if s > step), reverse=True)
+    return learner, meta, step, newer
+
+
+def restore_choice(mgr: ocp.CheckpointManager, which: str | int, read: Callable[[int], Any],
+                   log: Callable[[str], None]) -> tuple[Any, int, str]:
+    """``(read(step), step, why)`` for the step ``which`` names (see :func:`pick_step`).  A
+    damaged "best" (or any step, with "latest") falls back to the newest intact step, each
+    damaged step reported through ``log`` (nothing is logged when no step is intact: the
+    error names them all); a damaged step asked for by number is an error."""
+    step, why = pick_step(mgr, which)
+    fault = None
+    if which != "latest":
         try:
-            learner, meta = restore(mgr, template, step, seeds=seeds)
+            return read(step), step, why
         except CheckpointError as e:
-            faults.append(str(e))
-            continue
-        if log is not None:
-            for f in faults:
-                log(f"warning: {f}")
-        return learner, meta, step, steps[: len(faults)]
-    raise CheckpointError(f"no intact checkpoint in {str(mgr.directory)!r}: " + "; ".join(faults))
+            if which != "best":
+                raise
+            fault = str(e)
+    try:
+        out, got, faults = _newest_intact(mgr, read, skip=step if fault else None)
+    except CheckpointError as e:
+        raise CheckpointError(f"{e}{'; ' + fault if fault else ''}") from None
+    for f in faults + ([fault] if fault else []):
+        log(f"warning: {f}")
+    return out, got, "the newest intact one" if faults or fault else "the newest"

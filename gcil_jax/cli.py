@@ -156,7 +156,8 @@ def parser() -> argparse.ArgumentParser:
     _checkpoint_flag(rd)
     rd.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds (default 0, the first)")
     rd.add_argument("--goal", action="append", default=None, metavar="X,Y,...",
-                    help="a goal (goal_dim comma-separated numbers; repeatable: one episode each)")
+                    help="a goal (goal_dim comma-separated numbers; repeatable: one episode each; one that starts "
+                         "with a minus sign as --goal=-18,-18)")
     rd.add_argument("--episodes", type=_positive_int, default=3, help="episodes without --goal (default 3)")
     rd.add_argument("--size", default="320x320", metavar="WxH", help="frame size in pixels (default 320x320)")
     rd.add_argument("--fps", type=_positive_int, default=25, help="frames per second (default 25)")
@@ -415,7 +416,7 @@ def cmd_export(a) -> int:
     platforms = tuple(p.strip() for p in a.platforms.split(",") if p.strip())
     if not platforms or any(p not in ("cpu", "cuda", "rocm", "tpu") for p in platforms):
         raise ValueError(f"--platforms {a.platforms!r}: give some of cpu, cuda, rocm, tpu, comma-separated")
-    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index, log=_warn)
+    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index)
     pi.export(out, platforms=platforms)
     print(f"wrote {out}: seed {pi.info['seed']}, checkpoint step {pi.info['step']} (iteration {pi.info['iteration']}, "
           f"{pi.info['checkpoint']}); (obs [B, {pi.obs_dim}], goal [B, {pi.goal_dim}]) -> action [B, {pi.act_dim}] "
@@ -438,7 +439,10 @@ def cmd_render(a) -> int:
         raise ValueError(f"--size {a.size!r}: give WIDTHxHEIGHT, e.g. 320x320") from None
     from gcil_jax.policy import load_policy
 
-    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index, log=_warn)
+    pi = load_policy(a.run_dir, checkpoint=a.checkpoint, seed_index=a.seed_index)
+    from gcil_jax.config import make_env
+
+    task = make_env(pi.cfg)
     if a.goal:
         goals = []
         for g in a.goal:
@@ -451,20 +455,14 @@ def cmd_render(a) -> int:
             goals.append(v)
         goals = np.asarray(goals, np.float32)
     else:
-        from gcil_jax.config import make_env
-
-        pool = np.asarray(make_env(pi.cfg).eval_goals())
+        pool = np.asarray(task.eval_goals())
         goals = pool[np.linspace(0, len(pool) - 1, a.episodes).round().astype(int)]
-    frames, episodes = rollout_frames(pi, goals, width=w, height=h)
+    frames, episodes = rollout_frames(pi, goals, width=w, height=h, task=task)
     write_video(out, frames, fps=a.fps)
     reached = sum(e["success"] for e in episodes)
     print(f"wrote {out}: {len(frames)} frames, {len(episodes)} episode{'s' if len(episodes) > 1 else ''} "
           f"({reached} reached the goal); seed {pi.info['seed']}, checkpoint step {pi.info['step']}")
     return 0
-
-
-def _warn(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def cmd_demos(a) -> int:

@@ -113,18 +113,16 @@ def save(path: str, env: GoalEnv, demos: Episodes, include_actions: bool = True)
                   version=np.asarray(env.version))
     if include_actions:
         arrays["actions"] = np.asarray(demos.actions)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    with open(path, "wb") as f:  # np.savez would append .npz to a name without it
-        np.savez(f, **arrays)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    write_arrays(path, arrays)
 
 
 MINARI = "minari:"  # --demos minari:DATASET_ID
 
 
-def save_minari(dataset_id: str, env: GoalEnv, demos: Episodes, author: str = "gcil-jax scripted expert") -> str:
+def save_minari(dataset_id: str, env: GoalEnv, demos: Episodes, author: str = "gcil-jax scripted expert") -> None:
     """``demos`` as a local Minari dataset (goal-env dict observations; reward = success) on
-    the task's Gymnasium id; returns the dataset's folder."""
+    the task's Gymnasium id."""
     import warnings
 
     import minari
@@ -152,14 +150,13 @@ def save_minari(dataset_id: str, env: GoalEnv, demos: Episodes, author: str = "g
     with warnings.catch_warnings():  # minari warns about metadata it leaves unset (code permalink, scores)
         warnings.simplefilter("ignore")
         try:
-            ds = minari.create_dataset_from_buffers(dataset_id, buffers, env=spec, algorithm_name=author,
+            minari.create_dataset_from_buffers(dataset_id, buffers, env=spec, algorithm_name=author,
                                                     author="gcil-jax", author_email="none",
                                                     code_permalink="none", data_format="hdf5",
                                                     description=f"{len(buffers)} {env.name} demonstrations "
                                                                 f"(task version {env.version}) written by gcil-jax demos")
         except ValueError as e:  # a malformed or existing id
             raise DemoFileError(f"Minari dataset {dataset_id!r}: {' '.join(str(e).split())}") from None
-    return str(ds.spec.data_path if hasattr(ds.spec, "data_path") else dataset_id)
 
 
 def _read_minari(dataset_id: str, env: GoalEnv) -> dict[str, np.ndarray]:
@@ -275,7 +272,7 @@ def load(path: str, env: GoalEnv, require_actions: bool = True, what: str = "thi
 def write_arrays(path: str, data: dict[str, np.ndarray]) -> None:
     """A demo file from arrays as :func:`load` reads them (whole or not at all)."""
     tmp = f"{path}.tmp"
-    with open(tmp, "wb") as f:
+    with open(tmp, "wb") as f:  # np.savez would append .npz to a name without it
         np.savez(f, **data)
     os.replace(tmp, path)
 

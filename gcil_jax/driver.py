@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 import shutil
 import signal
@@ -142,7 +141,7 @@ class Trackers:
                 with open(id_file, "w") as f:
                     f.write(run_id)
             self.wb = wb.init(project=wandb_project, dir=out, mode=wandb, id=run_id, resume="allow",
-                              name=os.path.basename(os.path.abspath(out)), config=json.loads(cfg.to_json()))
+                              name=os.path.basename(os.path.abspath(out)), config=dataclasses.asdict(cfg))
 
     def log(self, cfg: Config, row: dict) -> None:
         step = row["env_steps"] if cfg.uses_env else row["updates"]
@@ -152,7 +151,7 @@ class Trackers:
                     self.tb.add_scalar(k, v, step)
             self.tb.flush()
         if self.wb is not None:
-            self.wb.log({k: v for k, v in row.items()}, step=step)
+            self.wb.log(dict(row), step=step)
 
     def close(self) -> None:
         if self.tb is not None:
@@ -187,6 +186,8 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     """
     cfg.validate()
     sharding.seed_devices(cfg)  # a bad --devices fails before anything is written
+    if wandb not in (None, "offline", "online"):
+        raise ValueError(f"--wandb {wandb!r}: give offline or online")
     lock = RunLock(out, log)
     try:
         cfg_path = os.path.join(out, "config.json")
@@ -199,8 +200,6 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
         if not resume and old_run and not overwrite:
             raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
                                 "replace it with --overwrite, or give another --out")
-        if wandb not in (None, "offline", "online"):
-            raise ValueError(f"--wandb {wandb!r}: give offline or online")
         trackers = (tensorboard, wandb, wandb_project)
         return _run_locked(cfg, out, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite)
     finally:

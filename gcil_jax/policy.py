@@ -20,19 +20,20 @@ included), lowered for CPU and CUDA::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import orbax.checkpoint as ocp
 from flax import serialization
 
 from gcil_jax import checkpoint as ckpt
 from gcil_jax.config import Config, make_env
 from gcil_jax.networks import Actor, Normalizer
-from gcil_jax.rundir import TrainingError, load_run_config
+from gcil_jax.rollout import exploration
+from gcil_jax.rundir import TrainingError, load_run_config, warn
 
 EXPORT_PLATFORMS = ("cpu", "cuda")
 
@@ -53,7 +54,7 @@ class Policy:
     act_dim: int
     info: dict  # run_dir, step, iteration, checkpoint (why this step), seed, run_coverage (the step's, mean over seeds)
 
-    @property
+    @functools.cached_property
     def apply(self) -> Callable[[jax.Array, jax.Array], jax.Array]:
         actor = Actor(hidden=self.cfg.hidden, act_dim=self.act_dim, weight_init=self.cfg.net_init)
         params, norm, clip = self.params, self.norm, self.cfg.norm_clip
@@ -64,22 +65,11 @@ class Policy:
 
         return apply
 
-    @property
-    def _act(self):
-        fn = self.__dict__.get("_jitted")
-        if fn is None:
-            apply = self.apply
-
-            def noisy(obs, goal, key, noise, random_eps):
-                a = apply(obs, goal)
-                kn, ke, ku = jax.random.split(key, 3)
-                a = jnp.clip(a + noise * jax.random.normal(kn, a.shape), -1.0, 1.0)
-                rand = jax.random.uniform(ke, a.shape[:-1] + (1,)) < random_eps
-                return jnp.where(rand, jax.random.uniform(ku, a.shape, minval=-1.0, maxval=1.0), a)
-
-            fn = (jax.jit(apply), jax.jit(noisy))
-            object.__setattr__(self, "_jitted", fn)
-        return fn
+    @functools.cached_property
+    def _jitted(self):
+        """(deterministic, exploring) jitted once per policy."""
+        apply = self.apply
+        return jax.jit(apply), jax.jit(lambda o, g, key, noise, eps: exploration(apply(o, g), key, noise, eps))
 
     def act(self, obs, goal, noise: float = 0.0, random_eps: float = 0.0, key: jax.Array | int | None = None) -> np.ndarray:
         """Actions for ``obs`` ``[..., obs_dim]`` and ``goal`` ``[..., goal_dim]``.  With ``noise``
@@ -91,7 +81,7 @@ class Policy:
                              f"{obs.shape} and {goal.shape}")
         if obs.shape[:-1] != goal.shape[:-1]:
             raise ValueError(f"obs {obs.shape} and goal {goal.shape} have different leading axes")
-        deterministic, noisy = self._act
+        deterministic, noisy = self._jitted
         if noise == 0.0 and random_eps == 0.0:
             return np.asarray(deterministic(obs, goal))
         if key is None:
@@ -114,11 +104,10 @@ class Policy:
 
 def load_exported(path: str) -> Callable[[np.ndarray, np.ndarray], jax.Array]:
     """``(obs [B, obs_dim], goal [B, goal_dim]) -> action`` from a file :meth:`Policy.export` wrote."""
+    with open(path, "rb") as f:
+        data = bytearray(f.read())
     try:
-        with open(path, "rb") as f:
-            exported = jax.export.deserialize(bytearray(f.read()))
-    except OSError:
-        raise
+        exported = jax.export.deserialize(data)
     except Exception as e:  # noqa: BLE001  (flatbuffer / version errors)
         raise ValueError(f"{path!r} is not a jax.export file: {type(e).__name__}") from None
     return exported.call
@@ -136,26 +125,7 @@ def _policy_template(cfg: Config, obs_dim: int, goal_dim: int, act_dim: int) -> 
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), shapes)
 
 
-def _read(mgr, step: int, template: dict) -> tuple[dict, dict]:
-    bad = ckpt.verify(os.path.join(str(mgr.directory), str(step)))
-    if bad is not None:
-        raise ckpt.CheckpointError(f"checkpoint step {step} is damaged: {bad}")
-    restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), template)
-    try:
-        out = mgr.restore(step, args=ocp.args.Composite(
-            state=ocp.args.PyTreeRestore(template, restore_args=restore_args, partial_restore=True),
-            meta=ocp.args.JsonRestore()))
-    except Exception as e:  # noqa: BLE001  (a damaged step saved without a manifest, a foreign one)
-        raise ckpt.CheckpointError(f"checkpoint step {step} cannot be read: {ckpt._first_line(e)}") from None
-    want = dict(jax.tree_util.tree_flatten_with_path(template)[0])
-    for path, x in jax.tree_util.tree_flatten_with_path(out["state"])[0]:
-        if path in want and np.shape(x) != tuple(want[path].shape):
-            raise ckpt.CheckpointError(f"checkpoint step {step}: {jax.tree_util.keystr(path)} has shape {np.shape(x)}, "
-                                       f"this run's config needs {tuple(want[path].shape)}")
-    return out["state"], dict(out["meta"])
-
-
-def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 0, log=None) -> Policy:
+def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 0, log=warn) -> Policy:
     """The policy of training seed ``seed_index`` (0 = the run's first seed) from one of a run
     directory's checkpoints: "best" (highest evaluation coverage; a damaged one falls back to
     the newest intact), "latest" or a step number."""
@@ -170,25 +140,8 @@ def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 
     template = _policy_template(cfg, env.obs_dim, env.goal_dim, env.act_dim)
     mgr = ckpt.manager(ckpt_dir)
     try:
-        step, why = ckpt.pick_step(mgr, checkpoint)
-        try:
-            state, meta = _read(mgr, step, template)
-        except ckpt.CheckpointError as e:
-            if checkpoint != "best":
-                raise
-            if log is not None:
-                log(f"warning: {e}")
-            for s in sorted((s for s in mgr.all_steps() if s != step), reverse=True):
-                try:
-                    state, meta = _read(mgr, s, template)
-                except ckpt.CheckpointError as e2:
-                    if log is not None:
-                        log(f"warning: {e2}")
-                    continue
-                step, why = s, "the newest intact one"
-                break
-            else:
-                raise ckpt.CheckpointError(f"no intact checkpoint in {ckpt_dir!r}") from None
+        (state, meta), step, why = ckpt.restore_choice(
+            mgr, checkpoint, lambda st: ckpt.read_state(mgr, st, template, partial=True), log)
         coverage = mgr.metrics(step)
     finally:
         mgr.close()

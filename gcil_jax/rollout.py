@@ -13,13 +13,18 @@ from gcil_jax.losses import Nets
 from gcil_jax.networks import Normalizer
 
 
+def exploration(a, key, noise, random_eps):
+    """Actions ``a`` ``[..., act_dim]`` plus Gaussian noise of std ``noise`` (clipped to
+    [-1, 1]), each replaced with probability ``random_eps`` by a uniform random action."""
+    k1, k2, k3 = jax.random.split(key, 3)
+    a = jnp.clip(a + noise * jax.random.normal(k1, a.shape), -1.0, 1.0)
+    rand = jax.random.uniform(k2, a.shape, minval=-1.0, maxval=1.0)
+    return jnp.where((jax.random.uniform(k3, a.shape[:-1]) < random_eps)[..., None], rand, a)
+
+
 def explore(cfg: Config, nets: Nets, learner: Learner, obs, goal, key):
     """The policy plus Gaussian noise ``noise_eps``, or with probability ``random_eps`` a uniform action."""
-    k1, k2, k3 = jax.random.split(key, 3)
-    a = act(nets, learner, obs, goal)
-    a = jnp.clip(a + cfg.noise_eps * jax.random.normal(k1, a.shape), -1.0, 1.0)
-    rand = jax.random.uniform(k2, a.shape, minval=-1.0, maxval=1.0)
-    return jnp.where((jax.random.uniform(k3, a.shape[:1]) < cfg.random_eps)[:, None], rand, a)
+    return exploration(act(nets, learner, obs, goal), key, cfg.noise_eps, cfg.random_eps)
 
 
 def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> Normalizer:

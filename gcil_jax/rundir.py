@@ -22,6 +22,7 @@ import os
 import shlex
 import shutil
 import socket
+import sys
 import time
 
 from gcil_jax.config import Config, upgrade
@@ -29,6 +30,11 @@ from gcil_jax.config import Config, upgrade
 
 RUN_INFO = "run.json"
 DEMOS_COPY = "demos.npz"
+
+
+def warn(msg: str) -> None:
+    """A warning or note for the user, on stderr (the default ``log`` of readers of runs)."""
+    print(msg, file=sys.stderr, flush=True)
 
 
 class TrainingError(RuntimeError):
@@ -251,11 +257,8 @@ def store_demos(out: str, cfg: Config, env=None) -> Config:
 
 
 def file_sha256(path: str) -> str:
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _git_commit() -> dict | None:
@@ -277,7 +280,6 @@ def _git_commit() -> dict | None:
 def provenance(devices: list | None = None) -> dict:
     """Where and with what a run (or one resume of it) ran."""
     import platform
-    import sys
     from importlib import metadata
 
     def version(name):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -16,7 +15,7 @@ from gcil_jax import demos as dm
 from gcil_jax import learner as budget
 from gcil_jax import sharding
 from gcil_jax.config import Config, make_env
-from gcil_jax.rundir import TrainingError, load_run_config
+from gcil_jax.rundir import TrainingError, load_run_config, warn as _warn
 from gcil_jax.train import make_train
 
 
@@ -91,10 +90,6 @@ def seed_ids(cfg: Config):
     return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
 
 
-def _warn(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def restore_run(run_dir: str, log=_warn, checkpoint: str | int = "best", **overrides):
     """(cfg, env, fns, learner, meta) from a run directory's config and one checkpoint:
     ``checkpoint`` "best" (the step with the highest evaluation coverage; a damaged one falls
@@ -106,23 +101,11 @@ def restore_run(run_dir: str, log=_warn, checkpoint: str | int = "best", **overr
         raise TrainingError(f"{run_dir!r} holds no checkpoint")
     mgr = ckpt.manager(ckpt_dir)
     try:
-        step, why = ckpt.pick_step(mgr, checkpoint)  # a bad --checkpoint fails before anything compiles
+        ckpt.pick_step(mgr, checkpoint)  # a bad --checkpoint fails before anything compiles
         env, demos, fns = build(cfg)
         template = fns.init(seed_ids(cfg))
-        learner, best_fault = None, None
-        if checkpoint != "latest":
-            try:
-                learner, meta = ckpt.restore(mgr, template, step, seeds=cfg.seeds)
-            except ckpt.CheckpointError as e:
-                if checkpoint != "best":
-                    raise
-                best_fault = f"warning: {e}"
-        if learner is None:  # (all steps damaged: one error naming each, no warnings before it)
-            notes = []
-            learner, meta, step, damaged = ckpt.restore_intact(mgr, template, seeds=cfg.seeds, log=notes.append)
-            for n in notes + ([best_fault] if best_fault is not None and best_fault not in notes else []):
-                log(n)
-            why = "the newest intact one" if damaged or best_fault else "the newest"
+        (learner, meta), step, why = ckpt.restore_choice(
+            mgr, checkpoint, lambda s: ckpt.restore(mgr, template, s, seeds=cfg.seeds), log)
     finally:
         mgr.close()
     log(f"using checkpoint step {step} (iteration {meta['iteration']}), {why}")

@@ -27,13 +27,13 @@ def _caption(frame: np.ndarray, text: str) -> np.ndarray:
 
 
 def rollout_frames(policy, goals: np.ndarray, width: int = 320, height: int = 320, seed: int = 0,
-                   hold: int = 12, max_steps: int | None = None) -> tuple[list[np.ndarray], list[dict]]:
+                   hold: int = 12, max_steps: int | None = None, task=None) -> tuple[list[np.ndarray], list[dict]]:
     """Frames of one episode per goal in ``goals`` [n, goal_dim] and a summary per episode
-    (steps, success)."""
+    (steps, success); ``task``: the policy's task, if already built."""
     from gcil_jax.config import make_env
     from gcil_jax.envs.render import FrameRenderer
 
-    task = make_env(policy.cfg)
+    task = make_env(policy.cfg) if task is None else task
     reset_to, step = jax.jit(task.reset_to), jax.jit(task.step)
     act = jax.jit(policy.apply)
     renderer = FrameRenderer(task, width, height)
