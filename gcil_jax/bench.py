@@ -84,7 +84,7 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
     learner = fns.init(jnp.arange(cfg.seeds))
     jax.block_until_ready(learner)
     t0 = time.perf_counter()
-    compiled = fns.chunk.lower(learner).compile()
+    compiled = fns.chunk_fn.lower(learner, fns.hyper).compile()
     compile_s = time.perf_counter() - t0
     mem = compiled.memory_analysis()
     if flops:  # per seed, the same for every seed count: counted once per configuration
@@ -92,12 +92,12 @@ def bench_one(cfg: Config, repeats: int = 3, flops: bool = True) -> dict:
         if k not in _FLOPS:
             _FLOPS[k] = chunk_flops(cfg, env, fns, learner)
         fl = _FLOPS[k] * cfg.seeds
-    learner, _ = compiled(learner)  # warm-up
+    learner, _ = compiled(learner, fns.hyper)  # warm-up
     jax.block_until_ready(learner)
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        learner, info = compiled(learner)
+        learner, info = compiled(learner, fns.hyper)
         jax.block_until_ready(info)
         times.append(time.perf_counter() - t)
     dt = statistics.median(times)

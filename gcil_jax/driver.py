@@ -15,10 +15,12 @@ import time
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
+from gcil_jax import hyper as hp
 from gcil_jax import learner as budget
 from gcil_jax import sharding
 from gcil_jax.config import Config, make_env
@@ -32,27 +34,53 @@ from gcil_jax.runs import build, check_buffer_fits, evaluate_run, load_demos, re
 class RunResult:
     """What :func:`run` returns: the metric rows it logged, the final learner state and how
     the run ended.  ``learner`` is the state as the compiled chunk holds it: its leading
-    seed axis is padded to a multiple of the devices it was split over (see
-    ``train.padded_seeds``), so with ``cfg.seeds`` not divisible by them its rows past
+    row axis is padded to a multiple of the devices it was split over (see
+    ``sharding.padded_seeds``), so with ``cfg.seeds`` not divisible by them its rows past
     ``cfg.seeds`` are copies of the last seed; slice ``[: cfg.seeds]`` for the real seeds.
-    Checkpoints store only the real seeds."""
+    Checkpoints store only the real seeds.  In a sweep (:func:`run_points`) every point's
+    result shares the program's learner; the point's rows start at ``start``."""
 
     rows: list[dict]
     learner: object
-    status: str  # "done" | "interrupted" | "stopped"
+    status: str  # "done" | "interrupted" | "stopped" | "diverged" (a sweep point that went non-finite)
+    start: int = 0
+
+
+@dataclasses.dataclass
+class Track:
+    """One run directory a program writes: a config's rows ``[start, start + cfg.seeds)`` of
+    the program's learner (a single run is one track of every row)."""
+
+    cfg: Config
+    out: str
+    start: int = 0
+    name: str = ""  # how log lines name it (sweeps)
+    rows: list = dataclasses.field(default_factory=list)
+    mgr: object = None
+    writer: object = None
+    saved: tuple | None = None  # (iteration, step) of its newest checkpoint
+    diverged: str | None = None
+
+    def part(self, tree):
+        return jax.tree.map(lambda x: x[self.start:self.start + self.cfg.seeds], tree)
 
 
 def _as_f32(a: np.ndarray) -> np.ndarray:
     return a.astype(np.float32) if np.issubdtype(a.dtype, np.floating) else a
 
 
-def metrics_row(cfg: Config, fns, learner, it: int, infos: list[dict]) -> dict:
-    """Iteration ``it``'s metrics row: evaluation per seed and mean (coverage and the task's
-    companions: Block Pusher's goal_coverage, Pick & Place's coverage_50), the mean of the
-    iteration's chunk infos, and the evaluation's wall time."""
+def evaluate_rows(fns, learner) -> tuple[dict, float]:
+    """The evaluation metrics of every real row (NumPy) and the evaluation's wall time."""
     te = time.perf_counter()
     metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
-    eval_s = time.perf_counter() - te
+    return metrics, time.perf_counter() - te
+
+
+def metrics_row(cfg: Config, metrics: dict, learner, it: int, infos: list[dict], eval_s: float) -> dict:
+    """Iteration ``it``'s metrics row of one run: evaluation per seed and mean (coverage and the
+    task's companions: Block Pusher's goal_coverage, Pick & Place's coverage_50) from
+    ``metrics`` (that run's rows), the mean of the iteration's chunk infos, and the
+    evaluation's wall time."""
     row = {"iteration": it, "env_steps": int(np.asarray(learner.env_steps)[0]),
            "updates": int(np.asarray(learner.updates)[0]), "coverage": float(metrics["coverage"].mean())}
     row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(metrics["coverage"])})
@@ -65,11 +93,19 @@ def metrics_row(cfg: Config, fns, learner, it: int, infos: list[dict]) -> dict:
     return row
 
 
-def _resume(cfg: Config, out: str, mgr, learner, n_dev: int, log):
-    """The learner, checkpoint meta and metrics rows a resumed run continues from: the newest
-    intact checkpoint (damaged newer steps are moved to ``damaged_checkpoints/``); the metrics
-    log is cut back to that checkpoint's iteration (or rebuilt from the rows it carries)."""
-    learner, meta, step, damaged = ckpt.restore_intact(mgr, learner, seeds=cfg.seeds, log=log)
+def _resume(tr: Track, template, n_dev: int, log, step: int | None = None):
+    """The learner rows, checkpoint meta and metrics rows run ``tr`` continues from: the newest
+    intact checkpoint (damaged newer steps are moved to ``damaged_checkpoints/``), or ``step``;
+    the metrics log is cut back to that checkpoint's iteration (or rebuilt from the rows it
+    carries)."""
+    out, mgr = tr.out, tr.mgr
+    if step is None:
+        learner, meta, step, damaged = ckpt.restore_intact(mgr, template, seeds=tr.cfg.seeds, log=log)
+    else:
+        if step not in mgr.all_steps():
+            raise TrainingError(f"cannot resume {out!r} at step {step}, where the other runs of its program "
+                                f"stand: it keeps only steps {', '.join(map(str, mgr.all_steps()))}")
+        (learner, meta), damaged = ckpt.restore(mgr, template, step, seeds=tr.cfg.seeds), []
     meta["step"] = step
     if damaged:
         aside = os.path.join(out, "damaged_checkpoints")
@@ -160,12 +196,13 @@ class Trackers:
             self.wb.finish()
 
 
-def _log_iteration(cfg: Config, out: str, rows: list[dict], trackers: Trackers, plot: bool) -> None:
+def _log_iteration(tr: Track, plot: bool) -> None:
     """The newest metrics row to metrics.jsonl/.csv, the trackers and the coverage curve."""
-    append_row(out, rows)
-    trackers.log(cfg, rows[-1])
+    append_row(tr.out, tr.rows)
+    tr.writer.log(tr.cfg, tr.rows[-1])
     if plot:
-        coverage_curve(rows, os.path.join(out, "coverage.png"), title=f"{cfg.env} {cfg.algo}")
+        coverage_curve(tr.rows, os.path.join(tr.out, "coverage.png"), title=f"{tr.cfg.env} {tr.cfg.algo}"
+                       + (f" {tr.name}" if tr.name else ""))
 
 
 def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = None,
@@ -184,109 +221,190 @@ def run(cfg: Config, out: str, *, resume: bool = False, max_iters: int | None = 
     second writer (or a resume of a live run) is refused.  Each evaluation logs one line; with
     ``progress`` a bar shows the chunks between them.
     """
-    cfg.validate()
-    sharding.seed_devices(cfg)  # a bad --devices fails before anything is written
+    return run_points([(cfg, out)], resume=resume, max_iters=max_iters, tensorboard=tensorboard, wandb=wandb,
+                      wandb_project=wandb_project, progress=progress, log=log, plot=plot, stop_when=stop_when,
+                      overwrite=overwrite)[0]
+
+
+def run_points(points: list[tuple[Config, str]], *, resume: bool = False, max_iters: int | None = None,
+               tensorboard: bool = False, wandb: str | None = None, wandb_project: str = "gcil-jax",
+               progress: bool = True, log: Callable[[str], None] = functools.partial(print, flush=True),
+               plot: bool = True, stop_when: Callable[[dict], bool] | None = None, overwrite: bool = False,
+               names: list[str] | None = None) -> list[RunResult]:
+    """Train several configs that share one program (equal ``hyper.static_key``; per-row
+    values may differ) as one compiled, vmapped program, each into its own run directory, as
+    :func:`run` trains one: every directory is a complete run (config, metrics, checkpoints of
+    its own rows) that ``eval``, ``load_policy`` or a later ``train --resume`` read alone.
+    ``resume`` continues all of them (from the newest step every one of them holds).  A point
+    whose numbers go non-finite stops being written (status "diverged", its last checkpoint
+    kept) while the others go on; with one point that is an error, as in :func:`run`.
+    ``stop_when(row)`` stops when it holds for every point's newest row."""
+    if not points:
+        raise ValueError("no configs to train")
+    cfgs = [c.validate() for c, _ in points]
+    keys = {hp.static_key(dataclasses.replace(c, seed=0)) for c in cfgs}
+    if len(keys) > 1:
+        raise ValueError("the configs of one program may differ only in per-row values (hyper.PER_ROW): "
+                         "group the others into programs of their own")
+    outs = [os.path.abspath(o) for _, o in points]
+    if len(set(outs)) < len(outs):
+        raise ValueError("two configs of one program write the same run directory")
+    prog = hp.program_config(cfgs, sum(c.seeds for c in cfgs))
+    sharding.seed_devices(prog)  # a bad --devices fails before anything is written
     if wandb not in (None, "offline", "online"):
         raise ValueError(f"--wandb {wandb!r}: give offline or online")
-    lock = RunLock(out, log)
+    names = names or [""] * len(points)
+    starts = np.cumsum([0] + [c.seeds for c in cfgs])[:-1]
+    tracks = [Track(c, o, int(s), n) for (c, o), s, n in zip(points, starts, names)]
+    locks = []
     try:
-        cfg_path = os.path.join(out, "config.json")
-        ckpt_dir = os.path.join(out, "checkpoints")
-        old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
-        if resume and not os.path.exists(cfg_path):
-            raise TrainingError(f"cannot resume: {out!r} has no config.json")
-        if resume and not ckpt.saved_steps(ckpt_dir):
-            raise TrainingError(f"cannot resume: {out!r} holds no checkpoint")
-        if not resume and old_run and not overwrite:
-            raise TrainingError(f"{out!r} already holds a run (checkpoints/): continue it with --resume {out}, "
-                                "replace it with --overwrite, or give another --out")
+        for tr in tracks:
+            locks.append(RunLock(tr.out, log))
+            cfg_path = os.path.join(tr.out, "config.json")
+            ckpt_dir = os.path.join(tr.out, "checkpoints")
+            old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
+            if resume and not os.path.exists(cfg_path):
+                raise TrainingError(f"cannot resume: {tr.out!r} has no config.json")
+            if resume and not ckpt.saved_steps(ckpt_dir):
+                raise TrainingError(f"cannot resume: {tr.out!r} holds no checkpoint")
+            if not resume and old_run and not overwrite:
+                raise TrainingError(f"{tr.out!r} already holds a run (checkpoints/): continue it with --resume "
+                                    f"{tr.out}, replace it with --overwrite, or give another --out")
         trackers = (tensorboard, wandb, wandb_project)
-        return _run_locked(cfg, out, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite)
+        return _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite)
     finally:
-        lock.release()
+        for lock in locks:
+            lock.release()
 
 
-def _run_locked(cfg, out, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite) -> RunResult:
+def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, stop_when, overwrite):
     # the task, the demos (a bad demo file fails here), the learner and the compiled chunk
-    # all come before anything in ``out`` is deleted or rewritten
-    ckpt_dir = os.path.join(out, "checkpoints")
-    env = make_env(cfg)
-    check_buffer_fits(cfg, env)
-    full_iters = budget.n_iters(cfg, env)
-    steps, updates = full_iters * budget.steps_per_iter(cfg, env), budget.total_updates(cfg, env)
+    # all come before anything in a run directory is deleted or rewritten
+    env = make_env(prog)
+    check_buffer_fits(prog, env)
+    full_iters = budget.n_iters(prog, env)
+    steps, updates = full_iters * budget.steps_per_iter(prog, env), budget.total_updates(prog, env)
     if max(steps, updates) >= 2**31:
         raise TrainingError(f"{steps:,} env steps and {updates:,} updates overflow the 32-bit step counters: lower "
                             "--total-steps or --updates-per-cycle")
-    env, demos, fns = build(cfg, env)
+    rows_h = [hp.resolve(tr.cfg, env) for tr in tracks for _ in range(tr.cfg.seeds)]
+    env, demos, fns = build(prog, env, rows=rows_h)
     n_iters = full_iters if max_iters is None else min(full_iters, max_iters)
 
-    learner = fns.init(seed_ids(cfg))
-    n_dev = len(sharding.seed_devices(cfg))
+    learner = fns.init(jnp.concatenate([seed_ids(tr.cfg) for tr in tracks]))
+    n_dev = len(sharding.seed_devices(prog))
     meta = {"iteration": 0, "chunk": 0, "elapsed": 0.0}
-    rows: list[dict] = []
-    mgr = ckpt.manager(ckpt_dir) if resume else None
     try:
         if resume:
-            learner, meta, rows = _resume(cfg, out, mgr, learner, n_dev, log)
-        if cfg.uses_env:
+            for tr in tracks:
+                tr.mgr = ckpt.manager(os.path.join(tr.out, "checkpoints"))
+            learner, meta = _resume_all(tracks, learner, n_dev, log)
+        if prog.uses_env:
             b = learner.buffer
+            what = f"{prog.seeds} seed{'s' if prog.seeds > 1 else ''}" if len(tracks) == 1 else \
+                f"{prog.seeds} rows ({len(tracks)} configs x seeds)"
             log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
-                f"{rb.nbytes(b) / 2**20:.1f} MiB for {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''}"
-                + (f" + {b.obs.shape[0] - cfg.seeds} repeated to fill {n_dev} devices"
-                   if b.obs.shape[0] > cfg.seeds else ""))
+                f"{rb.nbytes(b) / 2**20:.1f} MiB for {what}"
+                + (f" + {b.obs.shape[0] - prog.seeds} repeated to fill {n_dev} devices"
+                   if b.obs.shape[0] > prog.seeds else ""))
 
         t0 = time.perf_counter()
-        compiled = fns.chunk.lower(learner).compile()
-        log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({cfg.cycles_per_chunk} cycles x "
-            f"{cfg.updates_per_cycle} updates, {cfg.n_envs} envs, {cfg.seeds} seed{'s' if cfg.seeds > 1 else ''} "
-            f"on {n_dev} device{'s' if n_dev > 1 else ''})")
-        demos_source = cfg.demos
-        if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
-            if overwrite:  # (not a demos.npz this run trains on)
-                own = cfg.demos and os.path.abspath(cfg.demos) == os.path.abspath(os.path.join(out, DEMOS_COPY))
-                remove_run_files(out, tuple(n for n in RUN_FILES if not (own and n == DEMOS_COPY)))
-            else:  # no run here (else it was refused): only stale metrics of an attempt that saved nothing
-                remove_run_files(out, ("metrics.jsonl", "metrics.csv"))
-            mgr = ckpt.manager(ckpt_dir)
-        with open(os.path.join(out, "config.json"), "w") as f:
-            f.write(store_demos(out, cfg, env).to_json())
-        write_run_info(out, sharding.seed_devices(cfg), demos_source=demos_source, resume=resume)
-        return _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev,
+        compiled = fns.chunk_fn.lower(learner, fns.hyper).compile()
+        what = f"{prog.seeds} seed{'s' if prog.seeds > 1 else ''}" if len(tracks) == 1 else \
+            f"{len(tracks)} configs x {tracks[0].cfg.seeds} seeds"
+        log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({prog.cycles_per_chunk} cycles x "
+            f"{prog.updates_per_cycle} updates, {prog.n_envs} envs, {what} on {n_dev} device{'s' if n_dev > 1 else ''})")
+        for tr in tracks:
+            cfg, out = tr.cfg, tr.out
+            demos_source = cfg.demos
+            if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
+                if overwrite:  # (not a demos.npz this run trains on)
+                    own = cfg.demos and os.path.abspath(cfg.demos) == os.path.abspath(os.path.join(out, DEMOS_COPY))
+                    remove_run_files(out, tuple(n for n in RUN_FILES if not (own and n == DEMOS_COPY)))
+                else:  # no run here (else it was refused): only stale metrics of an attempt that saved nothing
+                    remove_run_files(out, ("metrics.jsonl", "metrics.csv"))
+                tr.mgr = ckpt.manager(os.path.join(out, "checkpoints"))
+            with open(os.path.join(out, "config.json"), "w") as f:
+                f.write(store_demos(out, cfg, env).to_json())
+            write_run_info(out, sharding.seed_devices(prog), demos_source=demos_source, resume=resume)
+        return _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev,
                      trackers, progress, log, plot, stop_when)
     finally:
-        if mgr is not None:
-            try:
-                mgr.wait_until_finished()
-                mgr.close()
-            except Exception:  # noqa: BLE001  (a failed save was reported already)
-                pass
+        for tr in tracks:
+            if tr.mgr is not None:
+                try:
+                    tr.mgr.wait_until_finished()
+                    tr.mgr.close()
+                except Exception:  # noqa: BLE001  (a failed save was reported already)
+                    pass
 
 
-def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters, n_dev, trackers, progress,
-          log, plot, stop_when) -> RunResult:
-    writer = Trackers(cfg, out, *trackers)
+def _resume_all(tracks: list[Track], learner, n_dev: int, log):
+    """Every track's rows restored into the program's learner, all at one step: the newest
+    intact one of each, or where they differ (a stop between their saves) the oldest of those."""
+    parts, metas = [], []
+    for tr in tracks:
+        part, meta, tr.rows = _resume(tr, tr.part(learner), n_dev, log)
+        parts.append(part)
+        metas.append(meta)
+    step = min(m["step"] for m in metas)
+    for i, tr in enumerate(tracks):
+        if metas[i]["step"] != step:
+            log(f"note: {tr.out} continues from step {step}, where the other runs of its program stand")
+            parts[i], metas[i], tr.rows = _resume(tr, tr.part(learner), n_dev, log, step=step)
+    for tr, m in zip(tracks, metas):
+        tr.saved = (m["iteration"], m["step"])
+    if len(tracks) == 1:
+        return parts[0], metas[0]
+    # a mid-iteration checkpoint's chunk infos: each track's holds its own rows', put side by side
+    infos = [{k: np.concatenate([np.asarray(m["infos"][i][k]) for m in metas]) for k in metas[0]["infos"][i]}
+             for i in range(len(metas[0].get("infos", [])))]
+    whole = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+    pad = sharding.SeedSplit(dataclasses.replace(tracks[0].cfg, seeds=sum(t.cfg.seeds for t in tracks),
+                                                 devices=tracks[0].cfg.devices))
+    whole = pad.pad(whole)
+    restored = jax.tree.map(lambda t, x: jax.device_put(np.asarray(x), t.sharding), learner, whole)
+    return restored, {**metas[0], "infos": infos}
 
+
+def _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev, trackers, progress,
+          log, plot, stop_when) -> list[RunResult]:
+    for tr in tracks:
+        tr.writer = Trackers(tr.cfg, tr.out, *trackers)
+    single = len(tracks) == 1
     stop = _StopOnSignal()
-    bar = _progress(progress, n_iters * cfg.chunks_per_iter, meta["iteration"] * cfg.chunks_per_iter + meta["chunk"])
-    if rows:  # resumed: show the last evaluation until the next one
-        bar.iteration(rows[-1]["iteration"], rows[-1])
+    bar = _progress(progress, n_iters * prog.chunks_per_iter, meta["iteration"] * prog.chunks_per_iter + meta["chunk"])
+    if tracks[0].rows:  # resumed: show the last evaluation until the next one
+        bar.iteration(tracks[0].rows[-1]["iteration"], tracks[0].rows[-1])
     status = "done"
     elapsed0 = meta["elapsed"]
     wall0 = time.perf_counter()
     elapsed = lambda: elapsed0 + time.perf_counter() - wall0  # noqa: E731  (across resumes)
-    # the newest checkpoint: every saved state is finite (ckpt.save refuses others)
-    saved = (meta["iteration"], meta["step"]) if "step" in meta else None
+
+    def diverge(tr, what, it):
+        """A track went non-finite: a single run stops with an error; a sweep point stops being written."""
+        msg = _diverged(tr.out, what, it, tr.saved)
+        if single:
+            raise TrainingError(msg)
+        tr.diverged = msg
+        log(f"[{tr.name}] {msg}; the program's other runs go on")
 
     def save(it, ch, extra):
-        nonlocal saved
-        try:  # an iteration's step is ranked by its evaluation (the run's best is kept beside the newest)
-            ckpt.save(mgr, it * cfg.chunks_per_iter + ch, learner,
-                      {"iteration": it, "chunk": ch, "elapsed": elapsed(), "devices": n_dev, "rows": rows, **extra},
-                      seeds=cfg.seeds, coverage=rows[-1]["coverage"] if ch == 0 and rows else None)
-        except ckpt.NonFiniteState as e:  # ch > 0: iteration it + 1 was in progress
-            raise TrainingError(_diverged(out, str(e), it + (ch > 0), saved)) from None
-        saved = (it, it * cfg.chunks_per_iter + ch)
+        host = jax.device_get(learner)  # once for every track (each saves its own rows)
+        for tr in live():
+            try:  # an iteration's step is ranked by its evaluation (the run's best is kept beside the newest)
+                own = {"infos": [{k: np.asarray(v)[tr.start:tr.start + tr.cfg.seeds].tolist() for k, v in d.items()}
+                                 for d in extra["infos"]]} if "infos" in extra else {}
+                ckpt.save(tr.mgr, it * prog.chunks_per_iter + ch, tr.part(host),
+                          {"iteration": it, "chunk": ch, "elapsed": elapsed(), "devices": n_dev, "rows": tr.rows,
+                           **own},
+                          coverage=tr.rows[-1]["coverage"] if ch == 0 and tr.rows else None)
+            except ckpt.NonFiniteState as e:  # ch > 0: iteration it + 1 was in progress
+                diverge(tr, str(e), it + (ch > 0))
+                continue
+            tr.saved = (it, it * prog.chunks_per_iter + ch)
 
+    live = lambda: [t for t in tracks if t.diverged is None]  # noqa: E731
     try:
         it, ch = meta["iteration"], meta["chunk"]
         iter_steps0, iter_upd0 = None, None
@@ -299,38 +417,49 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
                 iter_steps0 = int(np.asarray(learner.env_steps)[0])
                 iter_upd0 = int(np.asarray(learner.updates)[0])
                 iter_t = time.perf_counter()
-            learner, info = compiled(learner)
+            learner, info = compiled(learner, fns.hyper)
             info = jax.device_get(info)
-            bad = [k for k, v in info.items() if not np.all(np.isfinite(v))]
-            if bad:
-                raise TrainingError(_diverged(out, f"non-finite {', '.join(bad)}", it + 1, saved))
+            for tr in live():
+                bad = [k for k, v in info.items() if not np.all(np.isfinite(tr.part(v)))]
+                if bad:
+                    diverge(tr, f"non-finite {', '.join(bad)}", it + 1)
+            if not live():
+                raise TrainingError("every run of this program went non-finite: " + "; ".join(
+                    f"{t.name}: {t.diverged}" for t in tracks))
             infos.append(info)
             ch += 1
             bar.advance(learner, info)
-            if ch == cfg.chunks_per_iter:
+            if ch == prog.chunks_per_iter:
                 train_s = time.perf_counter() - iter_t
                 it, ch = it + 1, 0
-                row = metrics_row(cfg, fns, learner, it, infos)
-                env_steps, updates = row["env_steps"], row["updates"]
-                row["best_coverage"] = max(r["coverage"] for r in rows + [row])
-                row.update(wall_time=round(elapsed(), 3),
-                           env_steps_per_s=round((env_steps - iter_steps0) * cfg.seeds / train_s, 1),
-                           updates_per_s=round((updates - iter_upd0) * cfg.seeds / train_s, 1),
-                           eval_s=row.pop("eval_s"))
-                rows.append(row)
+                metrics, eval_s = evaluate_rows(fns, learner)
+                for tr in live():
+                    row = metrics_row(tr.cfg, tr.part(metrics), learner, it, [tr.part(d) for d in infos], eval_s)
+                    env_steps, updates = row["env_steps"], row["updates"]
+                    row["best_coverage"] = max(r["coverage"] for r in tr.rows + [row])
+                    # the rates are the program's (every row it trains)
+                    row.update(wall_time=round(elapsed(), 3),
+                               env_steps_per_s=round((env_steps - iter_steps0) * prog.seeds / train_s, 1),
+                               updates_per_s=round((updates - iter_upd0) * prog.seeds / train_s, 1),
+                               eval_s=row.pop("eval_s"))
+                    tr.rows.append(row)
+                    _log_iteration(tr, plot)
                 infos = []
                 iter_steps0 = None
                 iter_times.append(time.perf_counter() - iter_t)
-                _log_iteration(cfg, out, rows, writer, plot)
-                bar.iteration(it, row)
-                log(_evaluation_line(cfg, rows, n_iters, elapsed(), float(np.mean(iter_times)) * (n_iters - it)))
+                eta = float(np.mean(iter_times)) * (n_iters - it)
+                if live():
+                    bar.iteration(it, live()[0].rows[-1])
+                for tr in live():
+                    log(("" if single else f"[{tr.name}] ") + _evaluation_line(tr.cfg, tr.rows, n_iters, elapsed(), eta))
                 save(it, 0, {})
-                if stop_when is not None and it < n_iters and stop_when(row):
+                if (stop_when is not None and it < n_iters and live()
+                        and all(stop_when(tr.rows[-1]) for tr in live())):
                     status = "stopped"
                     break
             if stop.requested and it < n_iters:
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
-                    save(it, ch, {"infos": [{k: np.asarray(v).tolist() for k, v in d.items()} for d in infos]})
+                    save(it, ch, {"infos": infos})
                 status = "interrupted"
                 break
         if it >= n_iters and n_iters < full_iters:
@@ -338,10 +467,16 @@ def _loop(cfg, out, fns, compiled, learner, meta, rows, mgr, n_iters, full_iters
     finally:
         bar.close()
         stop.restore()
-        writer.close()
+        for tr in tracks:
+            if tr.writer is not None:
+                tr.writer.close()
     if status == "interrupted":
-        log(f"interrupted: checkpoint saved; continue with: gcil-jax train --resume {out}")
-    return RunResult(rows=rows, learner=learner, status=status)
+        where = tracks[0].out if single else "each run directory"
+        log(f"interrupted: checkpoint saved; continue with: gcil-jax train --resume {where}" if single else
+            f"interrupted: checkpoints saved in {where}")
+    return [RunResult(rows=tr.rows, learner=learner, status="diverged" if tr.diverged else status, start=tr.start)
+            for tr in tracks]
+
 
 
 def _diverged(out: str, what: str, it: int, saved) -> str:

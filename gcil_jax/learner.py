@@ -82,9 +82,20 @@ def make_model(cfg: Config, env: GoalEnv) -> Model:
     disc = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
     nets = Nets(actor=lambda p, o, g: actor.apply({"params": p}, o, g),
                 critic=lambda p, o, g, a: critic.apply({"params": p}, o, g, a), norm_clip=cfg.norm_clip)
-    return Model(actor, critic, disc, nets, lambda p, x: disc.apply({"params": p}, x),
-                 optax.adam(lr_schedule(cfg, env, cfg.actor_lr)), optax.adam(lr_schedule(cfg, env, cfg.critic_lr)),
-                 optax.adam(cfg.disc_lr))
+    return Model(actor, critic, disc, nets, lambda p, x: disc.apply({"params": p}, x), *optimisers(cfg, env))
+
+
+def optimisers(cfg: Config, env: GoalEnv) -> tuple[optax.GradientTransformation, ...]:
+    """Adam for actor, critic and discriminator at ``cfg``'s learning rates (Python numbers, or
+    one row's traced values: the optimiser states do not depend on them)."""
+    return (optax.adam(lr_schedule(cfg, env, cfg.actor_lr)), optax.adam(lr_schedule(cfg, env, cfg.critic_lr)),
+            optax.adam(cfg.disc_lr))
+
+
+def with_rates(m: Model, cfg: Config, env: GoalEnv) -> Model:
+    """``m`` with the optimisers of ``cfg``'s (per-row) learning rates."""
+    actor_tx, critic_tx, disc_tx = optimisers(cfg, env)
+    return m._replace(actor_tx=actor_tx, critic_tx=critic_tx, disc_tx=disc_tx)
 
 
 def act(nets: Nets, learner: Learner, obs, goal):
@@ -95,12 +106,12 @@ def act(nets: Nets, learner: Learner, obs, goal):
 
 def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callable | None"
               ) -> Callable[[jax.Array], Learner]:
-    """``init(seed) -> Learner`` for one seed; ``demos`` are the demonstrations, or a jittable
-    ``seed -> demos`` where each seed has its own."""
+    """``init(seed, h) -> Learner`` for one row (``h``: its per-row values); ``demos`` are the
+    demonstrations, or a jittable ``(seed, h) -> demos`` where each row draws its own."""
     od, gd, ad, T = env.obs_dim, env.goal_dim, env.act_dim, env.horizon
     capacity = buffer_capacity(cfg, env) if cfg.uses_env else 1
 
-    def init(seed):
+    def init(seed, h):
         key = jax.random.PRNGKey(seed)
         key, ka, kc = jax.random.split(key, 3)
         o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
@@ -109,7 +120,7 @@ def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callabl
         critic = m.critic.init(kc, o, g, a)["params"]
         disc = m.disc.init(kd, disc_features(cfg.disc_input, o, a, o, g))["params"]
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # noqa: E731  (own buffers: donation-safe)
-        ex = demos(seed) if callable(demos) else demos
+        ex = demos(seed, h) if callable(demos) else demos
         expert = rb.from_episodes(ex) if ex is not None else rb.init(1, T, od, gd, ad)
         norm = Normalizer.create(od, gd)
         if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations

@@ -81,15 +81,16 @@ def actor_loss(actor_params, critic_params, nets: Nets, norm: Normalizer, batch:
 
 
 def disc_loss(disc_params, disc_apply, agent_x: jax.Array, expert_x: jax.Array, key: jax.Array,
-              gp_weight: float):
+              gp_weight: float | jax.Array):
     """GAN cross-entropy with expert = real, plus ``gp_weight * (||grad D(x_hat)|| - 1)^2``
-    on random interpolates between expert and agent inputs (WGAN-GP style)."""
+    on random interpolates between expert and agent inputs (WGAN-GP style); a Python 0 skips
+    the penalty, a traced weight (one row's) always computes it."""
     d_agent = disc_apply(disc_params, agent_x)
     d_exp = disc_apply(disc_params, expert_x)
     ce = jnp.mean(jax.nn.softplus(-d_exp)) + jnp.mean(jax.nn.softplus(d_agent))
     info = {"disc_loss": ce, "disc_expert_acc": jnp.mean(d_exp > 0), "disc_agent_acc": jnp.mean(d_agent < 0)}
     loss = ce
-    if gp_weight > 0:
+    if isinstance(gp_weight, jax.Array) or gp_weight > 0:
         gp = gradient_penalty(disc_params, disc_apply, agent_x, expert_x, key)
         loss = loss + gp_weight * gp
         info["disc_gp"] = gp

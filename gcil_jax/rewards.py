@@ -5,12 +5,16 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from gcil_jax.envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.losses import gail_reward
 from gcil_jax.networks import disc_features
+
+
+LOG_EPS = float(np.log(np.float32(1e-8)))  # the log-D reward's floor, log(1e-8) in float32
 
 
 class Reward(NamedTuple):
@@ -33,7 +37,7 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
     D sees raw (unnormalised) inputs, as the authors' did."""
     if cfg.uses_disc:
         w_task = {"paper": 1.0 - cfg.delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix]
-        lo = cfg.delta * float(jnp.log(1e-8)) / (1.0 - gamma)
+        lo = cfg.delta * LOG_EPS / (1.0 - gamma)
         hi = 0.0 if cfg.reward_mix == "capped" else w_task
     else:
         w_task, lo, hi = 1.0, 0.0, 1.0

@@ -25,10 +25,12 @@ def per_seed_demos(cfg: Config) -> bool:
 
 
 def builtin_demos(cfg: Config, env):
-    """``seed -> demos`` (jittable): the built-in demos training seed ``seed`` learns from."""
-    def draw(seed):
+    """``(seed, h=None) -> demos`` (jittable): the built-in demos training seed ``seed`` learns
+    from, drawn by the expert's noise of the row values ``h`` (default ``cfg``'s)."""
+    def draw(seed, h=None):
         key = jax.random.PRNGKey(cfg.demo_seed + (seed if cfg.demo_seeding == "per_seed" else 0))
-        demos = dm.draw(env, cfg.n_demos, key, eps=cfg.demo_eps, sigma=cfg.demo_sigma)
+        eps, sigma = (cfg.demo_eps, cfg.demo_sigma) if h is None else (h["demo_eps"], h["demo_sigma"])
+        demos = dm.draw(env, cfg.n_demos, key, eps=eps, sigma=sigma)
         return dm.sampled_part(demos, cfg.full_episodes, cfg.sample_window)
 
     return draw
@@ -46,12 +48,17 @@ def load_demos(cfg: Config, env, seed: int | None = None):
     return jax.jit(builtin_demos(cfg, env))(cfg.seed if seed is None else seed)
 
 
-def build(cfg: Config, env=None):
-    """``(env, demos, fns)``; where each seed draws its own demos the compiled init draws them
-    and ``demos`` is None (:func:`load_demos` gives one seed's)."""
+def build(cfg: Config, env=None, rows: list[dict] | None = None):
+    """``(env, demos, fns)`` over ``cfg.seeds`` rows (``rows``: their per-row values, see
+    :func:`gcil_jax.train.make_train`); where each row draws its own demos (per-seed seeding, or
+    rows whose expert noise differs) the compiled init draws them and ``demos`` is None
+    (:func:`load_demos` gives one seed's)."""
     env = make_env(cfg) if env is None else env
-    demos = None if per_seed_demos(cfg) else load_demos(cfg, env)
-    fns = make_train(cfg, env, builtin_demos(cfg, env) if per_seed_demos(cfg) else demos)
+    noise_differs = rows is not None and cfg.uses_demos and not cfg.demos and \
+        len({(r["demo_eps"], r["demo_sigma"]) for r in rows}) > 1
+    in_init = per_seed_demos(cfg) or noise_differs
+    demos = None if in_init else load_demos(cfg, env)
+    fns = make_train(cfg, env, builtin_demos(cfg, env) if in_init else demos, rows)
     return env, demos, fns
 
 

@@ -56,8 +56,15 @@ class SeedSplit:
         self.devices, self.n_real = seed_devices(cfg), cfg.seeds
         self.extra = padded_seeds(cfg) - cfg.seeds
 
-    def pad(self, ids):
-        return jax.numpy.concatenate([ids, jax.numpy.repeat(ids[-1:], self.extra)]) if self.extra else ids
+    def pad(self, tree):
+        """``tree``'s leading axis (the real rows) filled up to the padded rows by repeating the last."""
+        if not self.extra:
+            return tree
+        return jax.tree.map(lambda x: jax.numpy.concatenate([x, jax.numpy.repeat(x[-1:], self.extra, 0)]), tree)
+
+    def pad_count(self, n: int) -> int:
+        """The padded row count for ``n`` real rows."""
+        return n + self.extra
 
     def real(self, tree):
         return jax.tree.map(lambda x: x[:self.n_real], tree) if self.extra else tree

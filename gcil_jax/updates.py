@@ -21,8 +21,11 @@ class Updates(NamedTuple):
     polyak: Callable  # learner -> learner with averaged target networks
 
 
-def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float) -> Updates:
+def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: bool | None = None) -> Updates:
+    """The update steps of ``cfg`` (its per-row numbers may be one row's traced values);
+    ``gp_on``: whether the discriminator's gradient penalty is computed (default: weight > 0)."""
     nets = m.nets
+    gp_weight = cfg.gp_weight if (cfg.gp_weight > 0 if gp_on is None else gp_on) else 0.0
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
     agent_p = cfg.relabel_p if cfg.method.agent_hindsight else 0.0
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
@@ -66,7 +69,7 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float) -> Updates
         agent = rb.sample(learner.buffer, ka, cfg.disc_batch_size, disc_agent_p)
         expert = rb.sample(learner.expert, ke, cfg.disc_batch_size, expert_p)
         (_, info), grads = jax.value_and_grad(disc_loss, has_aux=True)(
-            learner.disc, m.disc_apply, feats(agent), feats(expert), kg, cfg.gp_weight)
+            learner.disc, m.disc_apply, feats(agent), feats(expert), kg, gp_weight)
         upd, disc_opt = m.disc_tx.update(grads, learner.disc_opt, learner.disc)
         return learner.replace(disc=optax.apply_updates(learner.disc, upd), disc_opt=disc_opt), info
 
