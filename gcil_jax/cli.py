@@ -1,4 +1,4 @@
-"""Command line: ``gcil-jax train | eval | export | render | demos | plot | bench | experiment | compare``."""
+"""Command line: ``gcil-jax train | sweep | eval | export | render | demos | plot | bench | experiment | compare``."""
 from __future__ import annotations
 
 import argparse
@@ -99,7 +99,7 @@ def parser() -> argparse.ArgumentParser:
     from gcil_jax import __version__
 
     p.add_argument("--version", action="version", version=f"gcil-jax {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,eval,export,render,demos,plot,bench,experiment,compare}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{train,sweep,eval,export,render,demos,plot,bench,experiment,compare}")
 
     t = sub.add_parser("train", help="train a goal-conditioned policy", description=(
         "Train with one fused, jitted program per chunk (rollouts, replay, hindsight, updates), vmapped over "
@@ -130,6 +130,29 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--wandb-project", default="gcil-jax", metavar="NAME", help="W&B project (default gcil-jax)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
     add_config_flags(t)
+
+    sw = sub.add_parser("sweep", help="train a grid of config values x seeds as one compiled program per shape",
+                        description=(
+        "Every combination of the --grid values, each with --seeds seeds, trained as one vmapped program: values "
+        "that change no array shape (learning rates, delta, polyak, gamma, relabel probabilities, exploration "
+        "noise, gradient-penalty and BC weights, expert noise) are per-row values of the learner, so the whole grid "
+        "x seeds compiles once and is split over the devices; values that change shapes or switches (widths, "
+        "batch, n-envs, ...) make one program per setting. The other flags configure every point as for train. "
+        "Writes DIR/sweep.json, one run directory per point (DIR/NAME, readable by eval, render, train --resume), "
+        "DIR/summary.csv/.md (final coverage mean ± std, IQM with a 95%% bootstrap interval) and DIR/sweep.png. "
+        "Ctrl-C saves checkpoints; continue with --resume DIR."))
+    sg = sw.add_argument_group("grid, recipe and sweep directory")
+    sg.add_argument("--grid", default=None, metavar="'FIELD=V1,V2 ...'",
+                    help="the sweep axes: space-separated FIELD=V1,V2,... (config fields as in the flags below, e.g. "
+                         "'delta=0.1,0.3 actor_lr=1e-4,1e-3'; sizes as 64x64)")
+    sg.add_argument("--recipe", default=None, metavar="NAME", help="the task's recipe, as for train")
+    sg.add_argument("--config", default=None, metavar="FILE.toml", help="a full or partial config, as for train")
+    sg.add_argument("--out", default=None, metavar="DIR", help="sweep directory (default runs/sweep_ENV_ALGO_TIME)")
+    sg.add_argument("--overwrite", action="store_true", help="start afresh in an --out that holds another sweep")
+    sg.add_argument("--resume", default=None, metavar="DIR",
+                    help="continue the sweep in DIR (its sweep.json is used; only --devices and --no-progress may be given)")
+    sg.add_argument("--no-progress", action="store_true", help="no progress bar (the default when stdout is not a terminal)")
+    add_config_flags(sw)
 
     e = sub.add_parser("eval", help="evaluate one of a run's checkpoints (coverage; default: the best)")
     e.add_argument("run_dir", metavar="RUN_DIR")
@@ -401,6 +424,64 @@ def cmd_train(a) -> int:
     return 130 if res.status == "interrupted" else 0
 
 
+def cmd_sweep(a) -> int:
+    from gcil_jax import sweep
+
+    if a.resume is not None:
+        given = [f for f, v in (("--grid", a.grid), ("--recipe", a.recipe), ("--config", a.config),
+                                ("--overwrite", a.overwrite), ("--out", a.out)) if v]
+        flags = _flag_layer(a, derived=False)
+        given += [f"--{flag_name(k)}" for k in flags if k != "devices"]
+        if given:
+            raise ValueError(f"--resume continues the sweep in {a.resume!r} with its own sweep.json: drop "
+                             f"{', '.join(given)} (only --devices and --no-progress may be given)")
+        _check_out(a.resume, "--resume")
+        from gcil_jax.rundir import lock_holder
+
+        grid, points = sweep.read_spec(a.resume)
+        for p in points:
+            holder = lock_holder(os.path.join(a.resume, p.name))
+            if holder is not None:
+                raise ValueError(f"cannot resume {a.resume!r}: {p.name} is being written by another gcil-jax process ({holder})")
+        if "devices" in flags:
+            points = [dataclasses.replace(p, cfg=dataclasses.replace(p.cfg, devices=flags["devices"])) for p in points]
+        out = a.resume
+    else:
+        if not a.grid:
+            raise ValueError("give --grid 'FIELD=V1,V2 ...' (or --resume DIR)")
+        grid = sweep.parse_grid(a.grid)
+        clash = [k for k in grid if hasattr(a, k)]
+        if clash:
+            raise ValueError(f"--{flag_name(clash[0])} is a flag and a --grid axis: give it in one place")
+        from gcil_jax import recipes
+        from gcil_jax.config import foreign_options
+
+        file_layer = recipes.load_config_file(a.config) if a.config else {}
+        flags = _flag_layer(a)
+
+        def resolve(values: dict) -> Config:
+            layer = dict(values)
+            if "hidden" in layer and "disc_hidden" not in layer and "disc_hidden" not in flags:
+                layer["disc_hidden"] = layer["hidden"]  # as --hidden does
+            cfg = recipes.resolve(recipe=a.recipe, layers=((file_layer,) if a.config else ()) + (flags, layer))
+            foreign = foreign_options(cfg.env, {**flags, **values}) + foreign_options(cfg.env, file_layer, changed_only=True)
+            if foreign:
+                raise ValueError("; ".join(foreign))
+            if cfg.demos and not cfg.uses_demos:
+                raise ValueError(f"--algo {cfg.algo} learns without demonstrations: drop --demos")
+            return cfg
+
+        points = sweep.make_points(grid, resolve)
+        c0 = points[0].cfg
+        out = a.out if a.out is not None else os.path.join("runs", f"sweep_{c0.env}_{c0.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
+        _check_out(out)
+    print(f"sweep directory: {out}", flush=True)
+    summary = sweep.run_sweep(out, grid, points, resume=a.resume is not None, overwrite=a.overwrite,
+                              progress=not a.no_progress and sys.stdout.isatty(), command=_command_line(a))
+    print(f"wrote {os.path.join(out, 'summary.md')}", flush=True)
+    return 130 if any(e["status"] == "interrupted" for e in summary["points"]) else 0
+
+
 def cmd_eval(a) -> int:
     from gcil_jax.driver import evaluate_run
 
@@ -640,7 +721,7 @@ def main(argv: list[str] | None = None) -> int:
 
         compile_cache.enable()
     try:
-        return {"train": cmd_train, "eval": cmd_eval, "export": cmd_export, "render": cmd_render, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
+        return {"train": cmd_train, "sweep": cmd_sweep, "eval": cmd_eval, "export": cmd_export, "render": cmd_render, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)
     except (ValueError, TrainingError, OSError) as e:  # DemoFileError is a ValueError; OSError: paths, full disk
         if debug:
