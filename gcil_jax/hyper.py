@@ -51,13 +51,15 @@ def view(cfg: Config, h: dict) -> Config:
 
 def static_key(cfg: Config) -> Config:
     """What decides the compiled program: ``cfg`` with its per-row fields reset to the base
-    defaults (configs with equal keys share one program)."""
+    defaults (configs with equal keys share one program).  Whether the discriminator's gradient
+    penalty is computed at all stays in the key: weight 0 (not computed) and positive weights
+    make separate programs, so that every row computes exactly what its single run does."""
     base = Config()
-    return dataclasses.replace(cfg, **{k: getattr(base, k) for k in PER_ROW})
+    key = dataclasses.replace(cfg, **{k: getattr(base, k) for k in PER_ROW})
+    return dataclasses.replace(key, gp_weight=1.0 if cfg.gp_weight > 0 else 0.0)
 
 
 def program_config(cfgs: list[Config], rows: int) -> Config:
     """The config one program over ``cfgs`` (equal :func:`static_key`) is built from, with
-    ``rows`` rows: the first's, with a gradient penalty computed when any of them has one
-    (a row with weight 0 adds 0 times it)."""
-    return dataclasses.replace(cfgs[0], seeds=rows, gp_weight=max(c.gp_weight for c in cfgs))
+    ``rows`` rows: the first's."""
+    return dataclasses.replace(cfgs[0], seeds=rows)

@@ -29,10 +29,16 @@ def aggregate(scores, reps: int = 2000, seed: int = 0) -> dict:
     x = np.asarray(scores, np.float64).reshape(-1)
     if x.size == 0:
         raise ValueError("no scores to aggregate")
-    with warnings.catch_warnings():  # arch's notice about its RandomState argument, which rliable passes
-        warnings.simplefilter("ignore", FutureWarning)
-        point, ci = rly.get_interval_estimates({"x": x[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)]),
-                                               reps=reps, random_state=np.random.RandomState(seed))
+    # rliable draws its resamples from NumPy's global generator: seed it here, and put it back
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch's notice about its RandomState argument, which rliable passes
+            warnings.simplefilter("ignore", FutureWarning)
+            point, ci = rly.get_interval_estimates({"x": x[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)]),
+                                                   reps=reps, random_state=np.random.RandomState(seed))
+    finally:
+        np.random.set_state(saved)
     return {"n": int(x.size), "mean": float(x.mean()), "std": float(x.std()), "iqm": float(point["x"][0]),
             "iqm_lo": float(ci["x"][0, 0]), "iqm_hi": float(ci["x"][1, 0])}
 

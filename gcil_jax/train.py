@@ -76,7 +76,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None"
     m = make_model(cfg, env)
     gamma = env.gamma if cfg.gamma is None else cfg.gamma
     reward = make_reward(cfg, env, m.disc_apply, gamma)
-    gp_on = cfg.gp_weight > 0  # static: rows with weight 0 add 0 x the penalty
+    gp_on = cfg.gp_weight > 0  # static (hyper.static_key): every row of the program computes it, or none
     up = make_updates(cfg, m, reward, gamma, gp_on)
     ev = make_evaluation(cfg, env, m.nets)
     seeds = SeedSplit(cfg)
