@@ -25,6 +25,7 @@ measurement).  ``gcil-jax experiment report`` gathers every summary into
 """
 from __future__ import annotations
 
+import csv
 import dataclasses
 import glob
 import json
@@ -294,12 +295,38 @@ def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
             f"(mean sigmoid D {dn:.2f} within 3 of goal ({g[0]:g}, {g[1]:g}) vs {dm:.2f} over the free map).")
 
 
+def final_per_seed(curves_csv: str, k: int = 2) -> dict[str, np.ndarray]:
+    """Each variant's final score per seed from a figure's curves.csv: the seed's coverage
+    averaged over the variant's last ``k`` evaluations."""
+    by: dict[str, list[list[float]]] = {}
+    with open(curves_csv, newline="") as f:
+        for r in csv.DictReader(f):
+            by.setdefault(r["label"], []).append([float(x) for x in r["coverage_per_seed"].split()])
+    return {label: np.mean(np.array(rows[-k:]), axis=0) for label, rows in by.items()}
+
+
+def aggregates_md(out: str) -> str:
+    """The figure's final scores as mean ± std beside the IQM with a 95% bootstrap interval
+    (empty where the figure has no curves.csv)."""
+    from gcil_jax import stats
+
+    path = os.path.join(out, "curves.csv")
+    if not os.path.exists(path):
+        return ""
+    return stats.table(final_per_seed(path))
+
+
 def summary_md(s: dict, out: str) -> str:
     lines = [f"### {s['figure']} — {s['env']}", "", f"`{s['command']}`", "",
              f"Machine: {s['machine']}; wall-clock {s['wall_s']:.0f} s: the sum of the runs' training and evaluation "
              "time, compile excluded (other runs shared the 2 cores).", ""]
     lines += [f"![{s['figure']} {s['env']}]({p})" for p in s["pngs"]]
-    lines += ["", s["table"], "", f"**Claim:** {s['claim']}", ""]
+    lines += ["", s["table"], ""]
+    agg = aggregates_md(out)
+    if agg:
+        lines += ["Final coverage (each seed's last two evaluations) over seeds: mean ± std, and the interquartile "
+                  "mean with a 95% stratified-bootstrap interval (rliable):", "", agg, ""]
+    lines += [f"**Claim:** {s['claim']}", ""]
     return "\n".join(lines)
 
 
@@ -348,7 +375,7 @@ def report(root: str = "results/figures", out: str = "docs/figures.md") -> str:
     lines += [f"| {s['env']} | {s['figure']} | {ver(s)} | {s['claim']} |" for s in sums]
     lines.append("")
     for s in sums:
-        body = summary_md(dict(s, pngs=[rel(p, s["_dir"]) for p in s["pngs"]]), s["_dir"])
+        body = summary_md(dict(s, pngs=[rel(p, s["_dir"]) for p in s["pngs"]]), s["_dir"])  # reads its curves.csv
         lines.append(body)
     text = "\n".join(lines)
     with open(out, "w") as f:
