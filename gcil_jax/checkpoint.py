@@ -94,9 +94,14 @@ def manager(directory: str, max_to_keep: int = 2) -> ocp.CheckpointManager:
     steps saved without metrics, mid-iteration, count only as newest)."""
     keep = ocm.AnyPreservationPolicy([ocm.LatestN(n=max_to_keep),
                                       ocm.BestN(get_metric_fn=_coverage, n=1, keep_checkpoints_without_metrics=False)])
+    # in a multi-process run each process has its own manager (process 0 writes; any process reads)
+    me = jax.process_index()
+    multi = ocp.options.MultiprocessingOptions(primary_host=me, active_processes={me}) if jax.process_count() > 1 else \
+        ocp.options.MultiprocessingOptions()
     return ocp.CheckpointManager(
         os.path.abspath(directory),
-        options=ocp.CheckpointManagerOptions(preservation_policy=keep, best_fn=_coverage, best_mode="max", create=True),
+        options=ocp.CheckpointManagerOptions(preservation_policy=keep, best_fn=_coverage, best_mode="max", create=True,
+                                             multiprocessing_options=multi),
     )
 
 
@@ -108,12 +113,7 @@ def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds:
     host = jax.device_get(learner)
     if seeds is not None:
         host = jax.tree.map(lambda x: x[:seeds], host)
-    state = serialization.to_state_dict(host)
-    bad = [jax.tree_util.keystr(p) for p, x in jax.tree_util.tree_flatten_with_path(
-        {k: v for k, v in state.items() if k != "buffer"})[0]
-        if np.issubdtype(np.asarray(x).dtype, np.floating) and not np.isfinite(x).all()]
-    if bad:
-        raise NonFiniteState(f"non-finite values in {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}")
+    state = check_finite(host)
     try:
         mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
                  metrics=None if coverage is None else {"coverage": float(coverage)}, force=True)
@@ -122,6 +122,18 @@ def save(mgr: ocp.CheckpointManager, step: int, learner: Any, meta: dict, seeds:
     except Exception as e:  # tensorstore / orbax: disk full, permissions, a vanished folder
         raise CheckpointError(f"cannot write checkpoint step {step} into {str(mgr.directory)!r}: "
                               f"{_first_line(e)}") from None
+
+
+def check_finite(host: Any) -> dict:
+    """The learner's state dict; :class:`NonFiniteState` where a value outside the replay
+    buffer is not finite."""
+    state = serialization.to_state_dict(host)
+    bad = [jax.tree_util.keystr(p) for p, x in jax.tree_util.tree_flatten_with_path(
+        {k: v for k, v in state.items() if k != "buffer"})[0]
+        if np.issubdtype(np.asarray(x).dtype, np.floating) and not np.isfinite(x).all()]
+    if bad:
+        raise NonFiniteState(f"non-finite values in {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}")
+    return state
 
 
 def saved_steps(directory: str) -> list[int]:
@@ -199,8 +211,14 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
         state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
     restored = serialization.from_state_dict(template, state)
     # on the template's devices (a run's seeds may be split over several)
-    restored = jax.tree.map(lambda t, x: jax.device_put(x, t.sharding), template, restored)
+    restored = jax.tree.map(lambda t, x: _put(x, t.sharding), template, restored)
     return restored, meta
+
+
+def _put(x, sharding):
+    """A whole host array onto ``sharding`` (which may span several processes' devices)."""
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
 
 
 def _newest_intact(mgr: ocp.CheckpointManager, read: Callable[[int], Any], skip: int | None = None):

@@ -88,6 +88,17 @@ def add_config_flags(p: argparse.ArgumentParser) -> None:
         groups[m["section"]].add_argument(f"--{flag_name(name)}", **kw)
 
 
+def _distributed_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("several processes (docs/scaling.md)")
+    g.add_argument("--distributed", action="store_true",
+                   help="one process of a multi-process run: its rows go over every process's devices; the "
+                        "coordinator, process count and id come from the flags below, the JAX_COORDINATOR_ADDRESS / "
+                        "JAX_NUM_PROCESSES / JAX_PROCESS_ID variables, or a SLURM or Open MPI job")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="process 0's address (implies --distributed)")
+    g.add_argument("--num-processes", type=_positive_int, default=None, metavar="N", help="how many processes")
+    g.add_argument("--process-id", type=_int_at_least(0), default=None, metavar="I", help="this process's index")
+
+
 def _checkpoint_flag(p: argparse.ArgumentParser, what: str = "") -> None:
     p.add_argument("--checkpoint", default="best", metavar="best|latest|STEP",
                    help=f"which saved policy{what}: best (highest evaluation coverage, kept beside the two newest; "
@@ -129,6 +140,7 @@ def parser() -> argparse.ArgumentParser:
                         "same W&B run")
     r.add_argument("--wandb-project", default="gcil-jax", metavar="NAME", help="W&B project (default gcil-jax)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar, only the line per evaluation (the default when stdout is not a terminal)")
+    _distributed_flags(t)
     add_config_flags(t)
 
     sw = sub.add_parser("sweep", help="train a grid of config values x seeds as one compiled program per shape",
@@ -152,6 +164,7 @@ def parser() -> argparse.ArgumentParser:
     sg.add_argument("--resume", default=None, metavar="DIR",
                     help="continue the sweep in DIR (its sweep.json is used; only --devices and --no-progress may be given)")
     sg.add_argument("--no-progress", action="store_true", help="no progress bar (the default when stdout is not a terminal)")
+    _distributed_flags(sw)
     add_config_flags(sw)
 
     e = sub.add_parser("eval", help="evaluate one of a run's checkpoints (coverage; default: the best)")
@@ -721,6 +734,11 @@ def main(argv: list[str] | None = None) -> int:
 
         compile_cache.enable()
     try:
+        if a.cmd in ("train", "sweep"):  # before anything touches a device
+            from gcil_jax import distributed
+
+            distributed.initialize(a.coordinator, a.num_processes, a.process_id,
+                                   auto=a.distributed or a.coordinator is not None)
         return {"train": cmd_train, "sweep": cmd_sweep, "eval": cmd_eval, "export": cmd_export, "render": cmd_render, "demos": cmd_demos, "plot": cmd_plot, "bench": cmd_bench,
                 "experiment": cmd_experiment, "compare": cmd_compare}[a.cmd](a)
     except (ValueError, TrainingError, OSError) as e:  # DemoFileError is a ValueError; OSError: paths, full disk

@@ -20,6 +20,7 @@ import numpy as np
 
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
+from gcil_jax import distributed as dist
 from gcil_jax import hyper as hp
 from gcil_jax import learner as budget
 from gcil_jax import sharding
@@ -72,7 +73,7 @@ def _as_f32(a: np.ndarray) -> np.ndarray:
 def evaluate_rows(fns, learner) -> tuple[dict, float]:
     """The evaluation metrics of every real row (NumPy) and the evaluation's wall time."""
     te = time.perf_counter()
-    metrics = {k: np.asarray(v) for k, v in fns.evaluate_metrics(learner).items()}
+    metrics = dist.gather(fns.evaluate_metrics(learner))
     return metrics, time.perf_counter() - te
 
 
@@ -81,8 +82,8 @@ def metrics_row(cfg: Config, metrics: dict, learner, it: int, infos: list[dict],
     task's companions: Block Pusher's goal_coverage, Pick & Place's coverage_50) from
     ``metrics`` (that run's rows), the mean of the iteration's chunk infos, and the
     evaluation's wall time."""
-    row = {"iteration": it, "env_steps": int(np.asarray(learner.env_steps)[0]),
-           "updates": int(np.asarray(learner.updates)[0]), "coverage": float(metrics["coverage"].mean())}
+    row = {"iteration": it, "env_steps": dist.first(learner.env_steps),
+           "updates": dist.first(learner.updates), "coverage": float(metrics["coverage"].mean())}
     row.update({f"coverage_seed{cfg.seed + i}": float(c) for i, c in enumerate(metrics["coverage"])})
     for name, vals in metrics.items():
         if name != "coverage":
@@ -107,7 +108,7 @@ def _resume(tr: Track, template, n_dev: int, log, step: int | None = None):
                                 f"stand: it keeps only steps {', '.join(map(str, mgr.all_steps()))}")
         (learner, meta), damaged = ckpt.restore(mgr, template, step, seeds=tr.cfg.seeds), []
     meta["step"] = step
-    if damaged:
+    if damaged and dist.is_main():
         aside = os.path.join(out, "damaged_checkpoints")
         os.makedirs(aside, exist_ok=True)
         for s in damaged:
@@ -120,9 +121,10 @@ def _resume(tr: Track, template, n_dev: int, log, step: int | None = None):
     if [r["iteration"] for r in logged] != [r["iteration"] for r in rows]:
         log(f"note: metrics.jsonl held {len(logged)} row{'s' if len(logged) != 1 else ''} up to this checkpoint, the "
             f"checkpoint {len(rows)}: the log is rebuilt from the checkpoint")
-    write_rows(out, rows)
+    if dist.is_main():
+        write_rows(out, rows)
     log(f"resumed {out} at iteration {meta['iteration']} chunk {meta['chunk']} "
-        f"({int(np.asarray(learner.env_steps)[0])} env steps)")
+        f"({dist.first(learner.env_steps)} env steps)")
     if meta.get("devices", n_dev) != n_dev:  # older checkpoints do not say
         log(f"note: this run was split over {meta['devices']} device{'s' if meta['devices'] > 1 else ''} and "
             f"continues over {n_dev}: the numbers from here on may differ in float rounding from an unbroken "
@@ -253,13 +255,16 @@ def run_points(points: list[tuple[Config, str]], *, resume: bool = False, max_it
     sharding.seed_devices(prog)  # a bad --devices fails before anything is written
     if wandb not in (None, "offline", "online"):
         raise ValueError(f"--wandb {wandb!r}: give offline or online")
+    if not dist.is_main():  # in a multi-process run process 0 alone logs and writes the run directories
+        log, progress, plot, tensorboard, wandb = (lambda m: None), False, False, False, None
     names = names or [""] * len(points)
     starts = np.cumsum([0] + [c.seeds for c in cfgs])[:-1]
     tracks = [Track(c, o, int(s), n) for (c, o), s, n in zip(points, starts, names)]
     locks = []
     try:
         for tr in tracks:
-            locks.append(RunLock(tr.out, log))
+            if dist.is_main():
+                locks.append(RunLock(tr.out, log))
             cfg_path = os.path.join(tr.out, "config.json")
             ckpt_dir = os.path.join(tr.out, "checkpoints")
             old_run = os.path.isdir(ckpt_dir) and bool(os.listdir(ckpt_dir))
@@ -314,7 +319,7 @@ def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, 
             f"{len(tracks)} configs x {tracks[0].cfg.seeds} seeds"
         log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({prog.cycles_per_chunk} cycles x "
             f"{prog.updates_per_cycle} updates, {prog.n_envs} envs, {what} on {n_dev} device{'s' if n_dev > 1 else ''})")
-        for tr in tracks:
+        for tr in tracks if dist.is_main() else ():
             cfg, out = tr.cfg, tr.out
             demos_source = cfg.demos
             if not resume:  # a fresh run: only now is an old one (with --overwrite) removed
@@ -363,7 +368,7 @@ def _resume_all(tracks: list[Track], learner, n_dev: int, log):
     pad = sharding.SeedSplit(dataclasses.replace(tracks[0].cfg, seeds=sum(t.cfg.seeds for t in tracks),
                                                  devices=tracks[0].cfg.devices))
     whole = pad.pad(whole)
-    restored = jax.tree.map(lambda t, x: jax.device_put(np.asarray(x), t.sharding), learner, whole)
+    restored = jax.tree.map(lambda t, x: dist.put(x, t.sharding), learner, whole)
     return restored, {**metas[0], "infos": infos}
 
 
@@ -390,9 +395,12 @@ def _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev
         log(f"[{tr.name}] {msg}; the program's other runs go on")
 
     def save(it, ch, extra):
-        host = jax.device_get(learner)  # once for every track (each saves its own rows)
+        host = dist.gather(learner)  # once for every track (each saves its own rows); process 0 writes
         for tr in live():
             try:  # an iteration's step is ranked by its evaluation (the run's best is kept beside the newest)
+                ckpt.check_finite(tr.part(host))  # on every process: all stop a diverged track alike
+                if not dist.is_main():
+                    continue
                 own = {"infos": [{k: np.asarray(v)[tr.start:tr.start + tr.cfg.seeds].tolist() for k, v in d.items()}
                                  for d in extra["infos"]]} if "infos" in extra else {}
                 ckpt.save(tr.mgr, it * prog.chunks_per_iter + ch, tr.part(host),
@@ -414,11 +422,11 @@ def _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev
         infos = [{k: _as_f32(np.asarray(v)) for k, v in d.items()} for d in meta.get("infos", [])]
         while it < n_iters:
             if iter_steps0 is None:
-                iter_steps0 = int(np.asarray(learner.env_steps)[0])
-                iter_upd0 = int(np.asarray(learner.updates)[0])
+                iter_steps0 = dist.first(learner.env_steps)
+                iter_upd0 = dist.first(learner.updates)
                 iter_t = time.perf_counter()
             learner, info = compiled(learner, fns.hyper)
-            info = jax.device_get(info)
+            info = dist.gather(info)
             for tr in live():
                 bad = [k for k, v in info.items() if not np.all(np.isfinite(tr.part(v)))]
                 if bad:
@@ -443,7 +451,8 @@ def _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev
                                updates_per_s=round((updates - iter_upd0) * prog.seeds / train_s, 1),
                                eval_s=row.pop("eval_s"))
                     tr.rows.append(row)
-                    _log_iteration(tr, plot)
+                    if dist.is_main():
+                        _log_iteration(tr, plot)
                 infos = []
                 iter_steps0 = None
                 iter_times.append(time.perf_counter() - iter_t)
@@ -453,11 +462,11 @@ def _loop(prog, tracks, fns, compiled, learner, meta, n_iters, full_iters, n_dev
                 for tr in live():
                     log(("" if single else f"[{tr.name}] ") + _evaluation_line(tr.cfg, tr.rows, n_iters, elapsed(), eta))
                 save(it, 0, {})
-                if (stop_when is not None and it < n_iters and live()
-                        and all(stop_when(tr.rows[-1]) for tr in live())):
+                if dist.agree(stop_when is not None and it < n_iters and bool(live())
+                              and all(stop_when(tr.rows[-1]) for tr in live())):
                     status = "stopped"
                     break
-            if stop.requested and it < n_iters:
+            if dist.agree(stop.requested is not None) and it < n_iters:  # process 0's Ctrl-C stops every process
                 if ch > 0:  # at ch == 0 the iteration's checkpoint was just written
                     save(it, ch, {"infos": infos})
                 status = "interrupted"
@@ -525,8 +534,8 @@ class _progress:
     def advance(self, learner, info):
         if self.p is None:
             return
-        steps = int(np.asarray(learner.env_steps)[0])
-        upd = int(np.asarray(learner.updates)[0])
+        steps = dist.first(learner.env_steps)
+        upd = dist.first(learner.updates)
         now = time.perf_counter()
         speed = ""
         if self.last:

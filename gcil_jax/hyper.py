@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax.numpy as jnp
 import numpy as np
 
 from gcil_jax.config import Config
@@ -38,9 +37,9 @@ def resolve(cfg: Config, env) -> dict[str, float]:
     return {k: float(x) for k, x in v.items()}
 
 
-def stack(rows: list[dict[str, float]]) -> dict[str, jnp.ndarray]:
-    """Row dicts as one dict of float32 arrays with a leading row axis."""
-    return {k: jnp.asarray(np.array([r[k] for r in rows], np.float32)) for k in PER_ROW}
+def stack(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Row dicts as one dict of float32 host arrays with a leading row axis."""
+    return {k: np.array([r[k] for r in rows], np.float32) for k in PER_ROW}
 
 
 def view(cfg: Config, h: dict) -> Config:

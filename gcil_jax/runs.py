@@ -6,7 +6,6 @@ import dataclasses
 import os
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from gcil_jax import buffer as rb
@@ -93,8 +92,9 @@ def check_buffer_fits(cfg: Config, env) -> None:
                             "lower --buffer-episodes (or --seeds)")
 
 
-def seed_ids(cfg: Config):
-    return jnp.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=jnp.int32)
+def seed_ids(cfg: Config) -> np.ndarray:
+    """The run's seed ids, one per row (host array: every process of a multi-process run has it)."""
+    return np.arange(cfg.seed, cfg.seed + cfg.seeds, dtype=np.int32)
 
 
 def restore_run(run_dir: str, log=_warn, checkpoint: str | int = "best", **overrides):

@@ -15,7 +15,7 @@ def seed_devices(cfg: Config) -> list:
     of ``ceil(seeds / D)`` seeds, with ``D = cfg.devices`` or, with 0, as many as this machine
     has (at most the seed count).  When the count does not divide the seeds, the last seed is
     repeated to fill the last device (see :func:`padded_seeds`)."""
-    devs = jax.local_devices()
+    devs = jax.devices()  # every process's, in a multi-process run (gcil_jax.distributed)
     if cfg.devices > len(devs):
         raise ValueError(f"--devices {cfg.devices}: this machine has {len(devs)} {devs[0].platform} device"
                          f"{'s' if len(devs) > 1 else ''}")
@@ -24,7 +24,11 @@ def seed_devices(cfg: Config) -> list:
     share = -(-cfg.seeds // (cfg.devices or min(len(devs), cfg.seeds)))
     # the fewest devices giving that share: none is left holding only repeated seeds
     # (--seeds 4 --devices 3 runs 2 + 2 on 2)
-    return devs[:-(-cfg.seeds // share)]
+    used = devs[:-(-cfg.seeds // share)]
+    if jax.process_count() > 1 and {d.process_index for d in used} != set(range(jax.process_count())):
+        raise ValueError(f"{cfg.seeds} rows on {len(used)} of the {len(devs)} devices leave a process idle: train at "
+                         f"least {len(devs)} rows (seeds x sweep points), or fewer processes")
+    return used
 
 
 def padded_seeds(cfg: Config) -> int:
@@ -60,7 +64,8 @@ class SeedSplit:
         """``tree``'s leading axis (the real rows) filled up to the padded rows by repeating the last."""
         if not self.extra:
             return tree
-        return jax.tree.map(lambda x: jax.numpy.concatenate([x, jax.numpy.repeat(x[-1:], self.extra, 0)]), tree)
+        xp = lambda x: np if isinstance(x, np.ndarray) else jax.numpy  # noqa: E731  (host arrays stay on the host)
+        return jax.tree.map(lambda x: xp(x).concatenate([x, xp(x).repeat(x[-1:], self.extra, 0)]), tree)
 
     def pad_count(self, n: int) -> int:
         """The padded row count for ``n`` real rows."""
