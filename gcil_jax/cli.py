@@ -429,7 +429,10 @@ def cmd_train(a) -> int:
     _check_out(out)
     from gcil_jax.driver import run
 
-    print(f"run directory: {out}", flush=True)
+    from gcil_jax.distributed import is_main
+
+    if is_main():
+        print(f"run directory: {out}", flush=True)
     # a bar only on a terminal; a line per evaluation always (pipes, tee, nohup and CI get those alone)
     res = run(cfg, out, resume=a.resume is not None, tensorboard=a.tensorboard, wandb=a.wandb,
               wandb_project=a.wandb_project,
@@ -488,10 +491,14 @@ def cmd_sweep(a) -> int:
         c0 = points[0].cfg
         out = a.out if a.out is not None else os.path.join("runs", f"sweep_{c0.env}_{c0.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
         _check_out(out)
-    print(f"sweep directory: {out}", flush=True)
+    from gcil_jax.distributed import is_main
+
+    if is_main():
+        print(f"sweep directory: {out}", flush=True)
     summary = sweep.run_sweep(out, grid, points, resume=a.resume is not None, overwrite=a.overwrite,
                               progress=not a.no_progress and sys.stdout.isatty(), command=_command_line(a))
-    print(f"wrote {os.path.join(out, 'summary.md')}", flush=True)
+    if is_main():
+        print(f"wrote {os.path.join(out, 'summary.md')}", flush=True)
     return 130 if any(e["status"] == "interrupted" for e in summary["points"]) else 0
 
 

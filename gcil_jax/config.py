@@ -4,7 +4,9 @@ Each field carries its section, help text, allowed choices and range.  From that
 come the ``gcil-jax train`` flags (grouped by section), validation, the TOML form of a config
 (``--print-config`` / ``--config``) and the generated reference ``docs/configuration.md``.
 The field defaults are the *base* configuration; a task's recipe (``gcil_jax/recipes``) sets
-what departs from it.  Every field is static for the compiled chunk, so a run compiles once.
+what departs from it.  The fields of ``hyper.PER_ROW`` are per-row values of the compiled chunk
+(a sweep trains several of them in one program); every other field is static for it, so a run
+compiles once.
 """
 from __future__ import annotations
 

@@ -164,9 +164,13 @@ def run_sweep(out: str, grid: dict, points: list[Point], *, resume: bool = False
               progress: bool = True, log: Callable[[str], None] = print, max_iters: int | None = None,
               command: str | None = None) -> dict:
     """Train every point of the grid into ``out`` (see the module docstring); returns the summary."""
+    from gcil_jax import distributed as dist
     from gcil_jax.driver import run_points
 
-    if not resume:
+    main = dist.is_main()  # in a multi-process run process 0 alone logs and writes
+    if not main:
+        log = lambda m: None  # noqa: E731
+    if not resume and main:
         if os.path.exists(os.path.join(out, SWEEP_FILE)) and not overwrite:
             raise TrainingError(f"{out!r} already holds a sweep: continue it with --resume {out}, replace it with "
                                 "--overwrite, or give another --out")
@@ -195,6 +199,8 @@ def run_sweep(out: str, grid: dict, points: list[Point], *, resume: bool = False
             log(f"interrupted: checkpoints saved; continue with: gcil-jax sweep --resume {out}")
             break
     log(f"sweep: {time.perf_counter() - t0:.0f} s")
+    if not main:
+        return {"points": [{"point": p.name, "status": status.get(p.name, "")} for p in points]}
     return summarize(out, grid, points, status)
 
 
