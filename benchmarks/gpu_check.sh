@@ -21,9 +21,9 @@ fi
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 G="python3 -m gcil_jax.cli"
 if [ "${QUICK:-0}" = 1 ]; then
-  NS=1; SEEDS=1; SCALE=1; T1=300; T2=300; T3=300; CYC=1; STEPS=200; CPC=1; CPI=1
+  NS=1; SEEDS=1; SCALE=1; T1=300; T2=300; T3=300; CYC=1; STEPS=200; CPC=1; CPI=1; T4=300; SWS=2400
 else
-  NS=1,64,512; SEEDS=1,5,10; SCALE=1,64,1024; T1=240; T2=120; T3=120; CYC=2; STEPS=25000; CPC=25; CPI=2
+  NS=1,64,512; SEEDS=1,5,10; SCALE=1,64,1024; T1=240; T2=120; T3=120; CYC=2; STEPS=25000; CPC=25; CPI=2; T4=120; SWS=120000
 fi
 step() {  # step NAME TIMEOUT CMD...: run with a timeout, keep its log, never stop the script
   local name=$1 t=$2; shift 2
@@ -32,7 +32,7 @@ step() {  # step NAME TIMEOUT CMD...: run with a timeout, keep its log, never st
   timeout "$t" "$@" >"$OUT/$name.log" 2>&1
   echo "   rc $? in $((SECONDS - t0)) s"; tail -n 25 "$OUT/$name.log"
 }
-# (at most 8 files come back from $OUT: the 3 logs, 2 JSON + 2 Markdown tables, 1 metrics file)
+# (8 files come back from $OUT, the most the device tool returns: 4 logs, 2 JSON + 2 Markdown tables)
 nvidia-smi -L 2>/dev/null
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
 # 1. The environments alone, both backends, N = 1 / 64 / 512.
@@ -46,6 +46,12 @@ step learner "$T2" $G bench --env four_rooms --algo goalgail,her --seeds "$SEEDS
 step train_bp "$T3" $G train --env block_pusher --physics mjx --algo goalgail \
   --seeds 3 --total-steps "$STEPS" \
   --cycles-per-chunk "$CPC" --chunks-per-iter "$CPI" --no-progress --out "$OUT/run_bp"
-cp "$OUT/run_bp/metrics.jsonl" "$OUT/train_bp_metrics.jsonl" 2>/dev/null
+cat "$OUT/run_bp/metrics.jsonl" >> "$OUT/train_bp.log" 2>/dev/null
 rm -rf "$OUT/run_bp"   # checkpoints are too big to come back
+# 4. A 4-point x 5-seed Four Rooms sweep as one program (as benchmarks/sweep_vs_sequential.sh on the
+#    CPU): the log's compile and env-steps/s lines, then its summary (which needs rliable there).
+step sweep "$T4" $G sweep --env four_rooms --grid 'delta=0.1,0.3 actor_lr=3e-4,1e-3' --seeds 5 \
+  --total-steps "$SWS" --no-progress --out "$OUT/sweep"
+cat "$OUT/sweep/summary.md" >> "$OUT/sweep.log" 2>/dev/null
+rm -rf "$OUT/sweep"
 ls -la "$OUT"
