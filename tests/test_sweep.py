@@ -143,3 +143,20 @@ def test_iqm_interval_against_a_direct_computation():
     assert a["mean"] == pytest.approx(x.mean()) and a["std"] == pytest.approx(x.std())
     assert a["iqm_lo"] < a["iqm"] < a["iqm_hi"] and a["iqm_hi"] - a["iqm_lo"] < 0.5
     assert aggregate(x, reps=500) == a  # seeded
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["sweep", "--seeds", "2"], "give --grid"),
+    (["sweep", "--grid", "delta=0.1,0.3", "--delta", "0.2"], "is a flag and a --grid axis"),
+    (["sweep", "--grid", "dleta=0.1"], "did you mean delta"),
+    (["sweep", "--grid", "walls=slide,refuse", "--env", "block_pusher"], "option of four_rooms"),
+    (["sweep", "--resume", "NOPE"], "holds no sweep"),
+    (["sweep", "--resume", ".", "--grid", "delta=0.1"], "drop --grid"),
+    (["sweep", "--resume", ".", "--delta", "0.1"], "drop --delta")])
+def test_sweep_command_errors_are_one_line(argv, match, capsys, tmp_path, monkeypatch):
+    from gcil_jax import cli
+
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("gcil-jax sweep: error:") and match in err and "\n" not in err
