@@ -98,15 +98,25 @@ def variant_configs(specs: list[str], base: Config) -> list[tuple[str, Config]]:
 
 
 def run_variants(variants: list[tuple[str, Config]], out: str) -> dict[str, list[dict]]:
-    from gcil_jax.driver import run
+    """Train the variants, those that differ only in per-row values (``hyper.PER_ROW``) together
+    as one program (as ``gcil-jax sweep`` does); rows in the variants' order."""
+    from gcil_jax import hyper as hp
+    from gcil_jax.driver import run_points
 
-    results = {}
+    groups: dict = {}
     for label, cfg in variants:
+        groups.setdefault(hp.static_key(cfg), []).append((label, cfg))
+    results = {}
+    for group in groups.values():
         t0 = time.perf_counter()
-        res = run(cfg, os.path.join(out, "runs", label), progress=False, plot=True, log=lambda s: None, overwrite=True)
-        print(f"{label}: {time.perf_counter() - t0:.0f} s, final coverage {res.rows[-1]['coverage']:.3f}", flush=True)
-        results[label] = res.rows
-    return results
+        res = run_points([(cfg, os.path.join(out, "runs", label)) for label, cfg in group], progress=False, plot=True,
+                         log=lambda s: None, overwrite=True, names=[label for label, _ in group])
+        together = f" (one program: {', '.join(label for label, _ in group)})" if len(group) > 1 else ""
+        for (label, _), r in zip(group, res):
+            print(f"{label}: {time.perf_counter() - t0:.0f} s{together}, final coverage {r.rows[-1]['coverage']:.3f}",
+                  flush=True)
+            results[label] = r.rows
+    return {label: results[label] for label, _ in variants}
 
 
 # Metrics some tasks log beside coverage (gcil_jax.train.evaluate_metrics): a column of

@@ -336,14 +336,19 @@ def _flag_layer(a: argparse.Namespace, derived: bool = True) -> dict:
     return layer
 
 
-def _train_config(a: argparse.Namespace) -> Config:
+def _train_config(a: argparse.Namespace, point: dict | None = None) -> Config:
+    """The config the flags resolve to (a sweep's ``point`` values on top of them)."""
     from gcil_jax import recipes
     from gcil_jax.config import foreign_options
 
     file_layer = recipes.load_config_file(a.config) if a.config else {}
     flags = _flag_layer(a)
-    cfg = recipes.resolve(recipe=a.recipe, layers=((file_layer,) if a.config else ()) + (flags,))
-    foreign = foreign_options(cfg.env, flags) + foreign_options(cfg.env, file_layer, changed_only=True)
+    layers = ((file_layer,) if a.config else ()) + (flags,)
+    point = dict(point or {})
+    if "hidden" in point and "disc_hidden" not in point and "disc_hidden" not in flags:
+        point["disc_hidden"] = point["hidden"]  # as --hidden does
+    cfg = recipes.resolve(recipe=a.recipe, layers=layers + ((point,) if point else ()))
+    foreign = foreign_options(cfg.env, {**flags, **point}) + foreign_options(cfg.env, file_layer, changed_only=True)
     if foreign:
         raise ValueError("; ".join(foreign))
     if cfg.demos and not cfg.uses_demos:
@@ -469,25 +474,7 @@ def cmd_sweep(a) -> int:
         clash = [k for k in grid if hasattr(a, k)]
         if clash:
             raise ValueError(f"--{flag_name(clash[0])} is a flag and a --grid axis: give it in one place")
-        from gcil_jax import recipes
-        from gcil_jax.config import foreign_options
-
-        file_layer = recipes.load_config_file(a.config) if a.config else {}
-        flags = _flag_layer(a)
-
-        def resolve(values: dict) -> Config:
-            layer = dict(values)
-            if "hidden" in layer and "disc_hidden" not in layer and "disc_hidden" not in flags:
-                layer["disc_hidden"] = layer["hidden"]  # as --hidden does
-            cfg = recipes.resolve(recipe=a.recipe, layers=((file_layer,) if a.config else ()) + (flags, layer))
-            foreign = foreign_options(cfg.env, {**flags, **values}) + foreign_options(cfg.env, file_layer, changed_only=True)
-            if foreign:
-                raise ValueError("; ".join(foreign))
-            if cfg.demos and not cfg.uses_demos:
-                raise ValueError(f"--algo {cfg.algo} learns without demonstrations: drop --demos")
-            return cfg
-
-        points = sweep.make_points(grid, resolve)
+        points = sweep.make_points(grid, lambda values: _train_config(a, values))
         c0 = points[0].cfg
         out = a.out if a.out is not None else os.path.join("runs", f"sweep_{c0.env}_{c0.algo}_{time.strftime('%Y%m%d-%H%M%S')}")
         _check_out(out)
