@@ -7,6 +7,7 @@ A test keeps the committed page equal to this output.
 from __future__ import annotations
 
 from gcil_jax import recipes
+from gcil_jax.hyper import PER_ROW
 from gcil_jax.config import FIELDS, SECTIONS, field_kind, flag_name, range_text
 
 TASKS = ("four_rooms", "block_pusher", "fetch_pick_and_place", "fetch_stack_two")
@@ -29,7 +30,9 @@ def markdown() -> str:
            "`gcil-jax train ... --print-config` prints the resolved config as TOML, one table per section; "
            "that output loads back with `--config`, whole or in part (flat keys or section tables). "
            "Every field is a flag: `--name-with-dashes VALUE`; on/off fields as `--name` / `--no-name`. "
-           "Fields marked *auto* or *builtin* take that word for their automatic value.", ""]
+           "Fields marked *auto* or *builtin* take that word for their automatic value. Fields marked *(per row)* "
+           "change no array shape: they are per-row values of the compiled program, so `gcil-jax sweep` trains "
+           "several values of them as one program (docs/running.md, \"Sweeps\").", ""]
     for section, what in SECTIONS.items():
         out += [f"## {section}: {what}", "", "| flag | base default | allowed | meaning |", "|---|---|---|---|"]
         for name, f in FIELDS.items():
@@ -41,6 +44,7 @@ def markdown() -> str:
             if m["none"]:
                 allowed += f" or {m['none']}"
             only = f" ({', '.join(m['only'])} only)" if m["only"] else ""
+            only += " *(per row)*" if name in PER_ROW else ""
             out.append(f"| `--{flag_name(name)}` | {default} | {allowed} | {m['help']}{only} |")
         out.append("")
     out += ["# Recipes", "", "Each task's file `gcil_jax/recipes/TASK.toml`: the fields each recipe sets over the "
