@@ -8,5 +8,7 @@ python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 -
   --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
   --platform manylinux2014_x86_64 --platform manylinux1_x86_64 -d .whl \
   mujoco==4.1.0 mujoco-core==4.1.0 mujoco-studio==4.1.0 mujoco-mjx==4.1.0 glfw pyopengl trimesh tensorboardX \
-  gymnasium-robotics==1.4.2  # the Fetch tasks read its robot model (installed without its dependencies)
+  gymnasium-robotics==1.4.2 \
+  arch==7.2.0 pandas==2.3.3  # the Fetch tasks read gymnasium-robotics' robot model; rliable needs arch, arch pandas < 3
+python3 -m pip wheel -q --no-deps rliable==1.2.0 -w .whl  # the sweep summary's IQM (PyPI has no wheel of it)
 du -sh .whl

@@ -49,7 +49,7 @@ step train_bp "$T3" $G train --env block_pusher --physics mjx --algo goalgail \
 cat "$OUT/run_bp/metrics.jsonl" >> "$OUT/train_bp.log" 2>/dev/null
 rm -rf "$OUT/run_bp"   # checkpoints are too big to come back
 # 4. A 4-point x 5-seed Four Rooms sweep as one program (as benchmarks/sweep_vs_sequential.sh on the
-#    CPU): the log's compile and env-steps/s lines, then its summary (which needs rliable there).
+#    CPU): the log's compile and env-steps/s lines, then its summary (rliable travels in .whl/).
 step sweep "$T4" $G sweep --env four_rooms --grid 'delta=0.1,0.3 actor_lr=3e-4,1e-3' --seeds 5 \
   --total-steps "$SWS" --no-progress --out "$OUT/sweep"
 cat "$OUT/sweep/summary.md" >> "$OUT/sweep.log" 2>/dev/null
