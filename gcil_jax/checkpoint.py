@@ -21,6 +21,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
+
+from gcil_jax import distributed as dist
 from orbax.checkpoint import checkpoint_managers as ocm
 
 
@@ -211,14 +213,8 @@ def restore(mgr: ocp.CheckpointManager, template: Any, step: int | None = None,
         state = jax.tree.map(lambda x, t: np.concatenate([x, np.repeat(x[-1:], t.shape[0] - seeds, 0)]), state, target)
     restored = serialization.from_state_dict(template, state)
     # on the template's devices (a run's seeds may be split over several)
-    restored = jax.tree.map(lambda t, x: _put(x, t.sharding), template, restored)
+    restored = jax.tree.map(lambda t, x: dist.put(x, t.sharding), template, restored)
     return restored, meta
-
-
-def _put(x, sharding):
-    """A whole host array onto ``sharding`` (which may span several processes' devices)."""
-    x = np.asarray(x)
-    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
 
 
 def _newest_intact(mgr: ocp.CheckpointManager, read: Callable[[int], Any], skip: int | None = None):
