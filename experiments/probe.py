@@ -4,7 +4,7 @@ Rolls the run's deterministic policy (``--seed-index``, default 0) out on the ta
 goals and prints what it does with the object.  Block Pusher: how often and how far the block
 moved, in which direction, how close the agent got to its own (a, b) goal.  Pick & Place: how
 close the gripper came to the cube, how often the cube moved or was lifted, how close it came to
-its goal.  Both: the discriminator's mean logit on the expert's transitions against the
+its goal (Stack Two: each cube's, and how many episodes start as successes).  All: the discriminator's mean logit on the expert's transitions against the
 policy's, split by the policy's successful and failed episodes (gail / goalgail runs);
 at the demos' states, the critic's value of the expert's action against the policy's and the
 distance between the two actions (runs with a critic);
@@ -27,8 +27,8 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
     from gcil_jax.driver import load_demos, restore_run
 
     cfg, env, fns, learner, _ = restore_run(run_dir)
-    if cfg.env not in ("block_pusher", "fetch_pick_and_place"):
-        raise ValueError(f"run {run_dir!r} is {cfg.env}; the probe reads block_pusher and fetch_pick_and_place runs")
+    if cfg.env not in ("block_pusher", "fetch_pick_and_place", "fetch_stack_two"):
+        raise ValueError(f"run {run_dir!r} is {cfg.env}; the probe reads block_pusher and Fetch runs")
     if not 0 <= seed_index < cfg.seeds:
         raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     one = jax.tree.map(lambda x: x[seed_index], learner)
@@ -49,15 +49,21 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
                     "block_mean_displacement_xy": np.round(moved.mean(0), 3).tolist(),
                     "agent_to_own_goal": float(np.linalg.norm(obs[:, -1, :2] - g[:, 2:4], axis=-1).mean()),
                     "closest_agent_block": float(np.linalg.norm(obs[:, :, :2] - obs[:, :, 2:4], axis=-1).min(1).mean())})
-    else:  # obs: gripper xyz, cube xyz, cube - gripper, finger opening
-        grip, cube = obs[..., :3], obs[..., 3:6]
-        to_goal = np.linalg.norm(cube - g[:, None], axis=-1)
-        out.update({"closest_gripper_cube": float(np.linalg.norm(grip - cube, axis=-1).min(1).mean()),
-                    "cube_moved_share": float(np.mean(np.linalg.norm(cube[:, -1] - cube[:, 0], axis=-1) > 0.03)),
-                    "cube_lifted_share": float(np.mean(cube[..., 2].max(1) - cube[:, 0, 2] > 0.02)),
-                    "cube_to_goal_start": float(to_goal[:, 0].mean()),
-                    "cube_to_goal_closest": float(to_goal.min(1).mean()),
-                    "gripper_travel": float(np.linalg.norm(grip[:, -1] - grip[:, 0], axis=-1).mean())})
+    else:  # obs: gripper xyz, each cube's xyz, ... (Stack Two: cube 0 stands at its goal, cube 1 is carried)
+        grip = obs[..., :3]
+        out["gripper_travel"] = float(np.linalg.norm(grip[:, -1] - grip[:, 0], axis=-1).mean())
+        for i in range(env.n_obj):
+            cube, gi = obs[..., 3 + 3 * i: 6 + 3 * i], g[:, None, 3 * i: 3 * i + 3]
+            to_goal = np.linalg.norm(cube - gi, axis=-1)
+            tag = "cube" if env.n_obj == 1 else f"cube{i}"
+            out.update({f"closest_gripper_{tag}": float(np.linalg.norm(grip - cube, axis=-1).min(1).mean()),
+                        f"{tag}_moved_share": float(np.mean(np.linalg.norm(cube[:, -1] - cube[:, 0], axis=-1) > 0.03)),
+                        f"{tag}_lifted_share": float(np.mean(cube[..., 2].max(1) - cube[:, 0, 2] > 0.02)),
+                        f"{tag}_to_goal_start": float(to_goal[:, 0].mean()),
+                        f"{tag}_to_goal_closest": float(to_goal.min(1).mean())})
+        if env.n_obj > 1:  # the success test is on the 6-D goal
+            d6 = np.linalg.norm(obs[..., 3: 3 + 3 * env.n_obj] - g[:, None], axis=-1)
+            out["start_successes"] = float(np.mean(d6[:, 0] < env.success_dist))
     if cfg.uses_env and cfg.uses_demos:  # does the critic rank the expert's own action above the policy's at demo states?
         out.update(critic_at_demos(fns, one))
     act = np.asarray(eps.actions)
