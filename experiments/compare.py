@@ -1,5 +1,6 @@
 """Compare methods (or any config variants) on one task: mean and one std over vmapped
-seeds, against env steps, with the authors' logged curves where they exist.
+seeds, against env steps, policy updates and wall-clock seconds, with the authors' logged
+curves where they exist.
 
     gcil-jax compare --out results/fig3 --seeds 3 --total-steps 600000 \\
         goalgail:algo=goalgail her:algo=her gail:algo=gail
@@ -168,8 +169,17 @@ def _metric_label(name: str) -> str:
     return f"success within the authors' {name.split('_')[1]} evaluation steps"
 
 
+AXES = (("env_steps", "env steps"), ("updates", "policy updates"), ("wall_time", "wall-clock seconds (training and evaluation)"))
+
+
 def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four_rooms",
-          reference: bool = True) -> None:
+          reference: bool = True, recipes: dict[str, str] | None = None) -> None:
+    """``curves.csv`` and ``curves.png``: coverage (mean and one std over seeds) against env
+    steps, against policy updates and against wall-clock seconds, one panel each, so that
+    recipes trading samples for updates are read on every axis.  ``recipes`` names each
+    label's recipe in the legend.  The authors' logged curves are drawn on the env-step
+    axis and, at their schedule's updates per env step (the ``paper`` recipe), on the
+    updates axis; their logs hold no wall-clock."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,43 +195,49 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
                 w.writerow([label, r["iteration"], r["env_steps"], r["updates"], r["wall_time"],
                             f"{np.mean(cov):.4f}", f"{np.std(cov):.4f}", " ".join(f"{c:.4f}" for c in cov),
                             *("" if r.get(name) is None else f"{r[name]:.4f}" for name in second_metrics(results))])
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, axes = plt.subplots(1, len(AXES), figsize=(15, 4.5), sharey=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     refs = reference_curves(env) if reference else {}
+    recipes = recipes or {}
     for i, (label, rows) in enumerate(results.items()):
         c = colors[i % len(colors)]
-        x = np.array([r["env_steps"] or r["updates"] for r in rows])
         cov = np.array([_seed_coverages(r) for r in rows])
         m, s = cov.mean(1), cov.std(1)
-        ax.plot(x, m, color=c, lw=2, label=f"{label} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})")
-        ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
-        for name in second_metrics(results):
-            has = np.array([name in r for r in rows])  # a resumed older run logs it from some row on
-            if has.any():
-                ax.plot(x[has], [r[name] for r in rows if name in r], color=c, lw=1, ls="-.",
-                        label=f"{label}: {_metric_label(name)}")
+        name = f"{label}{f' [{recipes[label]}]' if recipes.get(label) else ''}"
         method = METHODS.get(label) or METHODS.get(label.split("_")[0])  # labels like goalgail_ssg
-        if method is not None and method.authors_log in refs:
-            rx, rm, rs = refs[method.authors_log]
-            keep = rx <= x.max() * 1.05
+        for j, (ax, (key, _)) in enumerate(zip(axes, AXES)):
+            x = np.array([(r[key] or r["updates"]) if key == "env_steps" else r[key] for r in rows], float)
+            lab = (lambda t: t) if j == 0 else (lambda t: None)  # noqa: E731  (one legend entry per curve)
+            ax.plot(x, m, color=c, lw=2, label=lab(f"{name} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})"))
+            ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)
+            for metric in second_metrics(results):
+                has = np.array([metric in r for r in rows])  # a resumed older run logs it from some row on
+                if has.any():
+                    ax.plot(x[has], [r[metric] for r in rows if metric in r], color=c, lw=1, ls="-.",
+                            label=lab(f"{label}: {_metric_label(metric)}"))
+            if key == "wall_time" or method is None or method.authors_log not in refs:
+                continue
+            rx, rm, _ = refs[method.authors_log]
             best = REF_TASKS[env][2]
+            if key == "updates":
+                from gcil_jax.timeto import authors_updates
+
+                rx = rx * (authors_updates(env, method.name, 1_000_000) / 1_000_000)
+            keep = rx <= x.max() * 1.05
             ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--",
-                    label=f"{label}: authors' logs (3 seeds{', best so far' if best else ''})")
+                    label=lab(f"{label}: authors' logs (3 seeds{', best so far' if best else ''})"))
             if best:  # the same statistic of ours, for a like-for-like reading
                 ax.plot(x, np.maximum.accumulate(cov, 0).mean(1), color=c, lw=1, ls=":",
-                        label=f"{label}: ours, best so far")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("coverage")
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    if len(ax.get_legend_handles_labels()[1]) > 5:  # a long legend goes beside the axes, off the curves
-        fig.set_size_inches(10.5, 4.5)
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    else:
-        ax.legend(fontsize=8, loc="best")
-    ax.set_title(title, fontsize=10)
+                        label=lab(f"{label}: ours, best so far"))
+    for ax, (_, xlabel) in zip(axes, AXES):
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("coverage")
+    fig.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 0.92), borderaxespad=0)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "curves.png"), dpi=110)
+    fig.savefig(os.path.join(out, "curves.png"), dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -233,7 +249,7 @@ def run_cli(a) -> int:
     if a.from_run:
         from gcil_jax.rundir import read_rows
 
-        results, envs = {}, set()
+        results, envs, run_recipes = {}, set(), {}
         for spec in a.from_run:
             label, sep, d = spec.partition("=")
             try:
@@ -243,9 +259,12 @@ def run_cli(a) -> int:
             if not sep or not label or not rows:
                 raise ValueError(f"--from-run {spec!r}: expected LABEL=DIR with DIR holding a run's metrics.jsonl")
             try:
-                envs.add(json.load(open(os.path.join(d, "config.json")))["env"])
-            except (OSError, ValueError, KeyError):
+                run_cfg = json.load(open(os.path.join(d, "config.json")))
+                envs.add(run_cfg["env"])
+            except (OSError, ValueError, KeyError, TypeError):
                 raise ValueError(f"--from-run {spec!r}: {d}/config.json is missing or unreadable") from None
+            if run_cfg.get("recipe"):
+                run_recipes[label] = run_cfg["recipe"]
             if label in results:  # seeds trained as separate runs: pool them under one label
                 try:
                     results[label] = pool_runs(results[label], rows)
@@ -257,7 +276,7 @@ def run_cli(a) -> int:
             raise ValueError(f"--from-run directories are runs of different tasks: {', '.join(sorted(envs))}")
         env = envs.pop()
         os.makedirs(a.out, exist_ok=True)
-        write(results, a.out, a.title or env, env=env, reference=not a.no_reference)
+        write(results, a.out, a.title or env, env=env, reference=not a.no_reference, recipes=run_recipes)
         print(f"wrote {a.out}/curves.csv and curves.png")
         return 0
     from gcil_jax import recipes
@@ -267,7 +286,8 @@ def run_cli(a) -> int:
     variants = variant_configs(a.variants, base)
     os.makedirs(a.out, exist_ok=True)
     results = run_variants(variants, a.out)
-    write(results, a.out, a.title or f"{a.env}, {base.recipe} recipe", env=a.env, reference=not a.no_reference)
+    write(results, a.out, a.title or f"{a.env}, {base.recipe} recipe", env=a.env, reference=not a.no_reference,
+          recipes={label: base.recipe for label in results})
     print(f"wrote {a.out}/curves.csv and curves.png")
     return 0
 

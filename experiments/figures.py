@@ -266,9 +266,12 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
             pics.append(plot_coverage_map(run_dirs[label], os.path.join(out, f"coverage_map_{label}.png"), title=title))
         line = claim(name, res)
     else:
-        write(res, out, f"{name}: {env}, {base.seeds} seeds", env=env, reference=(name == "fig3"))
+        write(res, out, f"{name}: {env}, {base.seeds} seeds, `{base.recipe}` recipe", env=env, reference=(name == "fig3"),
+              recipes={label: base.recipe for label in res})
         pics.append(os.path.join(out, "curves.png"))
         line = claim(name, res)
+    if name != "fig6":
+        line = f"{line} {axis_note(env, base.recipe, base.total_steps, base.updates_per_cycle / (base.n_envs * horizon))}"
     wall = sum(rows[-1]["wall_time"] for rows in res.values())  # the runs' own time: stable when reused
     summary = {"figure": name, "env": env, "command": command, "machine": bench_machine(), "wall_s": round(wall, 1),
                "claim": line, "pngs": [os.path.relpath(p, out) for p in pics],
@@ -279,6 +282,65 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         f.write(summary_md(summary, out))
     log(f"{name} ({env}): {line}  [{wall:.0f} s of training, {time.perf_counter() - t0:.0f} s now; {out}]")
     return summary
+
+
+def axis_note(env: str, recipe: str, total_steps: int, per_step: float) -> str:
+    """Which axis a figure's claim judges, and whether it reads sample efficiency (the paper's
+    claim): only a recipe that makes the authors' policy updates per env step does."""
+    from gcil_jax.timeto import authors_updates
+
+    theirs = authors_updates(env, "goalgail", 1_000_000) / 1_000_000
+    same = abs(per_step - theirs) <= 0.05 * theirs
+    return (f"Judged at {total_steps:,} env steps, `{recipe}` recipe: {per_step:.2g} updates per env step "
+            f"(the authors': {theirs:.2g}; {'a' if same else 'not a'} reading of sample efficiency).")
+
+
+def rows_from_csv(path: str) -> dict[str, list[dict]]:
+    """A figure's ``curves.csv`` back as each variant's metric rows (per-seed coverages, the
+    second metrics where logged)."""
+    res: dict[str, list[dict]] = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            cov = [float(x) for x in r["coverage_per_seed"].split()]
+            row = {"iteration": int(r["iteration"]), "env_steps": int(float(r["env_steps"])),
+                   "updates": int(float(r["updates"])), "wall_time": float(r["wall_time"]),
+                   "coverage": float(np.mean(cov)), **{f"coverage_seed{i}": c for i, c in enumerate(cov)}}
+            row.update({k[:-len("_mean")]: float(v) for k, v in r.items() if k.endswith("_mean") and k != "coverage_mean" and v})
+            res.setdefault(r["label"], []).append(row)
+    return res
+
+
+def redraw(root: str = "results/figures", log=print) -> list[str]:
+    """Every figure under ``root`` redrawn from its own ``curves.csv`` (no training): the curve
+    panels, the table and the claim line with the axis it judges."""
+    done = []
+    for path in sorted(glob.glob(os.path.join(root, "*", "*", "summary.json"))):
+        out = os.path.dirname(path)
+        with open(path) as f:
+            s = json.load(f)
+        csv_path = os.path.join(out, "curves.csv")
+        if s.get("figure") in ("fig2", "fig6") or not os.path.exists(csv_path):
+            continue
+        res = rows_from_csv(csv_path)
+        tag = os.path.basename(out)[len(s["figure"]):].removesuffix("_quick").strip("_")
+        recipe = tag or recipes.default_name(s["env"], "experiments")
+        seeds = len(_seed_list(next(iter(res.values()))[-1]))
+        write(res, out, f"{s['figure']}: {s['env']}, {seeds} seeds, `{recipe}` recipe", env=s["env"],
+              reference=(s["figure"] == "fig3"), recipes={label: recipe for label in res})
+        last = max((rows[-1] for rows in res.values()), key=lambda r: r["env_steps"])
+        s["claim"] = f"{claim(s['figure'], res)} {axis_note(s['env'], recipe, last['env_steps'], last['updates'] / last['env_steps'])}"
+        s["table"] = _table(res)
+        with open(path, "w") as f:
+            json.dump(s, f, indent=2)
+        with open(os.path.join(out, "summary.md"), "w") as f:
+            f.write(summary_md(s, out))
+        done.append(out)
+        log(f"redrew {out}")
+    return done
+
+
+def _seed_list(row: dict) -> list[float]:
+    return [v for k, v in row.items() if k.startswith("coverage_seed")]
 
 
 def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
@@ -387,6 +449,11 @@ def run_cli(a, command: str) -> int:
     """``gcil-jax experiment`` (its arguments ``a`` are parsed in ``gcil_jax.cli``): one figure,
     every figure, or the report.  Bad input raises ``ValueError``."""
     if a.name == "report":
+        print(f"wrote {report(a.root)}")
+        return 0
+    if a.name == "redraw":
+        if not redraw(a.root):
+            raise ValueError(f"no figure with a curves.csv under {a.root!r} (expected {a.root}/ENV/NAME/)")
         print(f"wrote {report(a.root)}")
         return 0
     envs = ENVS if a.env == "all" else tuple(x for x in a.env.split(",") if x)

@@ -254,8 +254,9 @@ def parser() -> argparse.ArgumentParser:
     x = sub.add_parser("experiment", help="reproduce one of the paper's figures (or all; report: docs/figures.md)",
                        description="Reproduce one of the paper's figures: its runs (resumable; identical runs of other "
                                    "figures are reused), curves.csv/.png and summary.json/.md with a one-line claim.")
-    x.add_argument("name", choices=FIGURES + ("all", "report"),
-                   help="figure to run; all = every figure; report = gather every summary into docs/figures.md")
+    x.add_argument("name", choices=FIGURES + ("all", "report", "redraw"),
+                   help="figure to run; all = every figure; report = gather every summary into docs/figures.md; "
+                        "redraw = redraw every figure from its curves.csv (curve panels, table, claim), then report")
     x.add_argument("--env", default="four_rooms", help=f"task, comma-separated, or all ({', '.join(ENVS)}); default four_rooms")
     x.add_argument("--quick", action="store_true", help="the CPU-minutes version (fewer seeds, short budget)")
     x.add_argument("--seeds", type=_field_type(FIELDS["seeds"]), default=None,

@@ -103,6 +103,34 @@ def test_report_gathers_summaries(tmp_path):
     assert "| four_rooms | fig3 | full, `paper` recipe | goalGAIL beats HER and GAIL: holds (y) |" in text
 
 
+def test_redraw_recomputes_the_claim_from_curves_csv_and_names_the_axis(tmp_path, capsys):
+    from gcil_jax.experiments.compare import write
+
+    def rows(level, per_step):  # two seeds, four evaluations of 60k env steps
+        return [dict(iteration=i, env_steps=60_000 * i, updates=int(60_000 * i * per_step), wall_time=5.0 * i,
+                     coverage=level * i / 4, coverage_seed0=level * i / 4 - 0.01, coverage_seed1=level * i / 4 + 0.01)
+                for i in range(1, 5)]
+
+    for folder, per_step in (("fig3_quick", 100 / 2400), ("fig3_paper", 200 / 300)):
+        res = {"goalgail": rows(0.8, per_step), "her": rows(0.3, per_step), "gail": rows(0.5, per_step)}
+        d = tmp_path / "four_rooms" / folder
+        d.mkdir(parents=True)
+        write(res, str(d), "t", env="four_rooms")
+        (d / "summary.json").write_text(json.dumps({
+            "figure": "fig3", "env": "four_rooms", "command": "c", "machine": "m", "wall_s": 1.0,
+            "claim": "old", "pngs": ["curves.png"], "final": {}, "table": ""}))
+    assert cli_main(["experiment", "redraw", "--root", str(tmp_path)]) == 0
+    quick = json.loads((tmp_path / "four_rooms" / "fig3_quick" / "summary.json").read_text())["claim"]
+    expect = figures.claim("fig3", {"goalgail": rows(0.8, 0), "her": rows(0.3, 0), "gail": rows(0.5, 0)})
+    assert quick.startswith(expect) and "240,000 env steps, `fast` recipe: 0.042 updates" in quick
+    assert "not a reading of sample efficiency" in quick
+    paper = json.loads((tmp_path / "four_rooms" / "fig3_paper" / "summary.json").read_text())["claim"]
+    assert "`paper` recipe: 0.67 updates per env step (the authors': 0.67; a reading" in paper
+    assert "Judged at" in (tmp_path / "four_rooms" / "fig3_quick" / "summary.md").read_text()
+    assert cli_main(["experiment", "redraw", "--root", str(tmp_path / "empty")]) == 1
+    assert "no figure with a curves.csv" in capsys.readouterr().err
+
+
 def test_figure_cli_rejects_bad_input(capsys):
     assert cli_main(["experiment", "fig3", "--env", "mars"]) == 1
     assert "unknown env" in capsys.readouterr().err
