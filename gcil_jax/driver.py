@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gcil_jax import aot
 from gcil_jax import buffer as rb
 from gcil_jax import checkpoint as ckpt
 from gcil_jax import distributed as dist
@@ -314,10 +315,11 @@ def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, 
                    if b.obs.shape[0] > prog.seeds else ""))
 
         t0 = time.perf_counter()
-        compiled = fns.chunk_fn.lower(learner, fns.hyper).compile()
+        compiled, how = aot.chunk(fns, prog, learner, demos, log)
         what = f"{prog.seeds} seed{'s' if prog.seeds > 1 else ''}" if len(tracks) == 1 else \
             f"{len(tracks)} configs x {tracks[0].cfg.seeds} seeds"
-        log(f"compiled chunk in {time.perf_counter() - t0:.1f} s ({prog.cycles_per_chunk} cycles x "
+        log(f"compiled chunk in {time.perf_counter() - t0:.1f} s{' (exported program loaded)' if how == 'loaded' else ''} "
+            f"({prog.cycles_per_chunk} cycles x "
             f"{prog.updates_per_cycle} updates, {prog.n_envs} envs, {what} on {n_dev} device{'s' if n_dev > 1 else ''})")
         for tr in tracks if dist.is_main() else ():
             cfg, out = tr.cfg, tr.out
