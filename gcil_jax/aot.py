@@ -9,8 +9,10 @@ MuJoCo and gymnasium-robotics, ``XLA_FLAGS``, the devices, the program's config,
 per-row values' and the learner's shapes and dtypes (the chunk takes the learner's leaves
 and the per-row values as arguments, so no array of the run is baked into the program).
 A run whose key is found loads the program (milliseconds) and compiles it, from the
-persistent cache when that holds it.  Anything unexpected (no cache folder, several
-processes, an unreadable or foreign file) falls back to tracing as without it.
+persistent cache when that holds it.  A program jax cannot export (the MuJoCo tasks on C
+MuJoCo step through host callbacks) is traced as without this, and marked so that later
+runs do not try again; so are runs without a cache folder or over several processes, and an
+unreadable file is ignored and replaced.
 """
 from __future__ import annotations
 
@@ -103,6 +105,9 @@ def chunk(fns, prog, learner, demos=None, log=lambda msg: None) -> tuple[Callabl
         except Exception as e:  # a damaged or foreign file: trace instead (and replace it)
             log(f"warning: ignoring the exported chunk {path} ({type(e).__name__}: {e})")
             exported = None
+    never = path[: -len(".jaxexport")] + ".traced"  # this program cannot be exported: do not try again
+    if exported is None and os.path.exists(never):
+        return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
     if exported is None:
         how = "exported"
         inner = getattr(fns.chunk_fn, "__wrapped__", None) or fns.chunk_fn
@@ -111,12 +116,23 @@ def chunk(fns, prog, learner, demos=None, log=lambda msg: None) -> tuple[Callabl
             learner, info = inner(jax.tree.unflatten(treedef, leaves), hyper)
             return jax.tree.leaves(learner), info
 
-        exported = jax.export.export(jax.jit(flat_chunk, donate_argnums=0))(leaves, fns.hyper)
+        try:
+            exported = jax.export.export(jax.jit(flat_chunk, donate_argnums=0))(leaves, fns.hyper)
+            blob = exported.serialize()
+        except (NotImplementedError, ValueError, TypeError) as e:
+            # e.g. C MuJoCo's host callbacks, which jax.export cannot serialise: trace as usual
+            try:
+                os.makedirs(where, exist_ok=True)
+                with open(never, "w") as f:
+                    f.write(f"{type(e).__name__}: {e}\n")
+            except OSError:
+                pass
+            return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
         try:
             os.makedirs(where, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
             with os.fdopen(fd, "wb") as f:
-                f.write(exported.serialize())
+                f.write(blob)
             os.replace(tmp, path)  # atomic: a concurrent run reads the old file or the new one
         except OSError as e:
             log(f"warning: could not save the exported chunk in {where} ({e})")

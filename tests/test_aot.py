@@ -72,3 +72,21 @@ def test_a_damaged_file_is_replaced_and_no_folder_means_tracing(env, demos, tmp_
     monkeypatch.setattr(aot, "folder", lambda: None)
     _, how = aot.chunk(fns, cfg, fns.init(jnp.arange(1)))
     assert how == "traced"
+
+
+def test_a_program_with_host_callbacks_is_traced_and_not_tried_again(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(aot, "folder", lambda: str(tmp_path))
+    sin = lambda x: jax.pure_callback(np.sin, jax.ShapeDtypeStruct(x.shape, x.dtype), x)  # noqa: E731  (as C MuJoCo steps)
+    fns = SimpleNamespace(chunk_fn=jax.jit(lambda L, h: ({"a": sin(L["a"]) + h["delta"]}, {}), donate_argnums=0),
+                          hyper={"delta": np.zeros(1, np.float32)})
+    run, how = aot.chunk(fns, tiny(), {"a": jnp.ones(3)})
+    assert how == "traced" and len(list(tmp_path.glob("*.traced"))) == 1
+    np.testing.assert_allclose(np.asarray(run({"a": jnp.ones(3)}, fns.hyper)[0]["a"]), np.sin(1.0), rtol=1e-6)
+
+    def no_export(*a, **k):
+        raise AssertionError("tried to export again")
+
+    monkeypatch.setattr(jax.export, "export", no_export)
+    assert aot.chunk(fns, tiny(), {"a": jnp.ones(3)})[1] == "traced"
