@@ -270,14 +270,16 @@ def test_compare_variants_use_the_tasks_recipe_and_fail_before_training(tmp_path
     from gcil_jax.experiments import compare
 
     seen = {}
-    monkeypatch.setattr(compare, "run_variants", lambda variants, out: seen.update(variants=variants) or {})
-    monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference: seen.update(env=env, title=title))
+    monkeypatch.setattr(compare, "run_variants", lambda variants, out: seen.update(variants=variants) or {"g": []})
+    monkeypatch.setattr(compare, "write", lambda results, out, title, env, reference, recipes=None:
+                        seen.update(env=env, title=title, recipes=recipes))
     assert cli_main(["compare", "--out", str(tmp_path / "a"), "--env", "fetch_pick_and_place", "--recipe", "paper",
                      "--seeds", "2", "g:algo=goalgail"]) == 0
     (label, base), = seen["variants"]  # the Fetch paper recipe (40 + 20 updates per rollout), not Four Rooms'
     assert (base.env, base.updates_per_cycle, base.disc_updates_per_cycle, base.seeds) == ("fetch_pick_and_place", 40, 20, 2)
     assert (label, base.algo) == ("g", "goalgail")
     assert seen["env"] == "fetch_pick_and_place" and seen["title"].startswith("fetch_pick_and_place")
+    assert seen["recipes"] == {"g": "paper"}  # the legend names each curve's recipe
     for argv, msg in ((["--env", "nowhere", "g:algo=her"], "unknown env"),
                       (["g:algo=her,gamma=2"], "variant 'g'"),
                       (["g:env=block_pusher"], "once for all variants"),
