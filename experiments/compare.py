@@ -199,6 +199,9 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     refs = reference_curves(env) if reference else {}
     recipes = recipes or {}
+    drawn: set = set()  # each logged curve once (labels of one method share it), over the widest curve's range
+    xmax = {key: max(max(float((r[key] or r["updates"]) if key == "env_steps" else r[key]) for r in rows)
+                     for rows in results.values() if rows) for key, _ in AXES}
     for i, (label, rows) in enumerate(results.items()):
         c = colors[i % len(colors)]
         cov = np.array([_seed_coverages(r) for r in rows])
@@ -217,15 +220,17 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
                             label=lab(f"{label}: {_metric_label(metric)}"))
             if key == "wall_time" or method is None or method.authors_log not in refs:
                 continue
-            rx, rm, _ = refs[method.authors_log]
             best = REF_TASKS[env][2]
-            if key == "updates":
-                from gcil_jax.timeto import authors_updates
+            if (method.authors_log, key) not in drawn:
+                drawn.add((method.authors_log, key))
+                rx, rm, _ = refs[method.authors_log]
+                if key == "updates":
+                    from gcil_jax.timeto import authors_updates
 
-                rx = rx * (authors_updates(env, method.name, 1_000_000) / 1_000_000)
-            keep = rx <= x.max() * 1.05
-            ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--",
-                    label=lab(f"{label}: authors' logs (3 seeds{', best so far' if best else ''})"))
+                    rx = rx * (authors_updates(env, method.name, 1_000_000) / 1_000_000)
+                keep = rx <= xmax[key] * 1.05
+                ax.plot(rx[keep], rm[keep], color=c, lw=1.5, ls="--",
+                        label=lab(f"{method.name}: authors' logs (3 seeds{', best so far' if best else ''})"))
             if best:  # the same statistic of ours, for a like-for-like reading
                 ax.plot(x, np.maximum.accumulate(cov, 0).mean(1), color=c, lw=1, ls=":",
                         label=lab(f"{label}: ours, best so far"))

@@ -34,10 +34,16 @@ _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 _SOURCES: list[str] = []
 
 
+OFF_ENV = "GCIL_JAX_EXPORT"  # "0": never export or load (trace every run, as without this module)
+
+
 def folder() -> str | None:
-    """Where exported chunks go: beside the persistent compilation cache; None when that is off."""
+    """Where exported chunks go: beside the persistent compilation cache; None when that is off
+    or ``GCIL_JAX_EXPORT=0``."""
     base = jax.config.jax_compilation_cache_dir
-    return os.path.join(base, FOLDER) if base else None
+    if not base or os.environ.get(OFF_ENV, "").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    return os.path.join(base, FOLDER)
 
 
 def _sources_digest() -> str:
@@ -85,14 +91,15 @@ def key(prog, leaves: list, hyper: dict, demos=None) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
-def chunk(fns, prog, learner, demos=None, log=lambda msg: None) -> tuple[Callable, str]:
+def chunk(fns, prog, learner, demos=None, log=lambda msg: None, exportable: bool = True) -> tuple[Callable, str]:
     """The compiled chunk ``(learner, hyper) -> (learner, infos)`` and how it was obtained:
     ``"loaded"`` (an exported program of this key), ``"exported"`` (traced now and saved) or
-    ``"traced"`` (no folder, several processes, or saving failed)."""
+    ``"traced"`` (no folder, several processes, ``exportable`` false: a program known to hold
+    host callbacks, or saving failed)."""
     from gcil_jax import distributed as dist
 
     where = folder()
-    if where is None or dist.multi():
+    if where is None or dist.multi() or not exportable:
         return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
     treedef = jax.tree.structure(learner)
     leaves = jax.tree.leaves(learner)

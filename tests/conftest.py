@@ -11,6 +11,9 @@ import pytest
 # persistent cache (one fresh directory per test run; subprocesses inherit it).
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="gcil-jax-xla-cache-"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+# Runs trace their chunk as without the exported-program cache (tests/test_aot.py tests that
+# one): exported and traced programs would otherwise compile twice where tests mix them.
+os.environ.setdefault("GCIL_JAX_EXPORT", "0")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs",
                   float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))

@@ -90,3 +90,12 @@ def test_a_program_with_host_callbacks_is_traced_and_not_tried_again(tmp_path, m
 
     monkeypatch.setattr(jax.export, "export", no_export)
     assert aot.chunk(fns, tiny(), {"a": jnp.ones(3)})[1] == "traced"
+
+
+def test_the_folder_sits_beside_the_compilation_cache_and_can_be_turned_off(monkeypatch):
+    import os
+
+    monkeypatch.setenv(aot.OFF_ENV, "1")
+    assert aot.folder() == os.path.join(jax.config.jax_compilation_cache_dir, aot.FOLDER)
+    monkeypatch.setenv(aot.OFF_ENV, "0")  # the suite's default (conftest)
+    assert aot.folder() is None

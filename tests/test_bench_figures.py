@@ -119,7 +119,7 @@ def test_redraw_recomputes_the_claim_from_curves_csv_and_names_the_axis(tmp_path
         (d / "summary.json").write_text(json.dumps({
             "figure": "fig3", "env": "four_rooms", "command": "c", "machine": "m", "wall_s": 1.0,
             "claim": "old", "pngs": ["curves.png"], "final": {}, "table": ""}))
-    assert cli_main(["experiment", "redraw", "--root", str(tmp_path)]) == 0
+    assert len(figures.redraw(str(tmp_path))) == 2  # (the CLI then reports into docs/figures.md)
     quick = json.loads((tmp_path / "four_rooms" / "fig3_quick" / "summary.json").read_text())["claim"]
     expect = figures.claim("fig3", {"goalgail": rows(0.8, 0), "her": rows(0.3, 0), "gail": rows(0.5, 0)})
     assert quick.startswith(expect) and "240,000 env steps, `fast` recipe: 0.042 updates" in quick
