@@ -172,6 +172,11 @@ def _metric_label(name: str) -> str:
 AXES = (("env_steps", "env steps"), ("updates", "policy updates"), ("wall_time", "wall-clock seconds (training and evaluation)"))
 
 
+def _x(row: dict, key: str) -> float:
+    """A row's position on axis ``key`` (a run without env steps, BC, sits at its updates)."""
+    return float((row[key] or row["updates"]) if key == "env_steps" else row[key])
+
+
 def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four_rooms",
           reference: bool = True, recipes: dict[str, str] | None = None) -> None:
     """``curves.csv`` and ``curves.png``: coverage (mean and one std over seeds) against env
@@ -200,8 +205,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
     refs = reference_curves(env) if reference else {}
     recipes = recipes or {}
     drawn: set = set()  # each logged curve once (labels of one method share it), over the widest curve's range
-    xmax = {key: max(max(float((r[key] or r["updates"]) if key == "env_steps" else r[key]) for r in rows)
-                     for rows in results.values() if rows) for key, _ in AXES}
+    xmax = {key: max(max(_x(r, key) for r in rows) for rows in results.values() if rows) for key, _ in AXES}
     for i, (label, rows) in enumerate(results.items()):
         c = colors[i % len(colors)]
         cov = np.array([_seed_coverages(r) for r in rows])
@@ -209,7 +213,7 @@ def write(results: dict[str, list[dict]], out: str, title: str, env: str = "four
         name = f"{label}{f' [{recipes[label]}]' if recipes.get(label) else ''}"
         method = METHODS.get(label) or METHODS.get(label.split("_")[0])  # labels like goalgail_ssg
         for j, (ax, (key, _)) in enumerate(zip(axes, AXES)):
-            x = np.array([(r[key] or r["updates"]) if key == "env_steps" else r[key] for r in rows], float)
+            x = np.array([_x(r, key) for r in rows], float)
             lab = (lambda t: t) if j == 0 else (lambda t: None)  # noqa: E731  (one legend entry per curve)
             ax.plot(x, m, color=c, lw=2, label=lab(f"{name} ({cov.shape[1]} seed{'s' if cov.shape[1] != 1 else ''})"))
             ax.fill_between(x, m - s, m + s, color=c, alpha=0.2)

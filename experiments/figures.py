@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from gcil_jax.experiments.compare import write
+from gcil_jax.experiments.compare import _seed_coverages, write
 from gcil_jax.bench import machine as bench_machine
 from gcil_jax import recipes
 from gcil_jax.config import Config
@@ -264,14 +264,12 @@ def run_figure(name: str, env: str, out: str, base: Config, command: str, log=pr
         for label in res:
             title = "BC, expert relabeling " + ("off" if "norelabel" in label else "on")
             pics.append(plot_coverage_map(run_dirs[label], os.path.join(out, f"coverage_map_{label}.png"), title=title))
-        line = claim(name, res)
+        line = claim_line(name, env, base.recipe, res)
     else:
         write(res, out, f"{name}: {env}, {base.seeds} seeds, `{base.recipe}` recipe", env=env, reference=(name == "fig3"),
               recipes={label: base.recipe for label in res})
         pics.append(os.path.join(out, "curves.png"))
-        line = claim(name, res)
-    if name != "fig6":
-        line = f"{line} {axis_note(env, base.recipe, base.total_steps, base.updates_per_cycle / (base.n_envs * horizon))}"
+        line = claim_line(name, env, base.recipe, res)
     wall = sum(rows[-1]["wall_time"] for rows in res.values())  # the runs' own time: stable when reused
     summary = {"figure": name, "env": env, "command": command, "machine": bench_machine(), "wall_s": round(wall, 1),
                "claim": line, "pngs": [os.path.relpath(p, out) for p in pics],
@@ -293,6 +291,24 @@ def axis_note(env: str, recipe: str, total_steps: int, per_step: float) -> str:
     same = abs(per_step - theirs) <= 0.05 * theirs
     return (f"Judged at {total_steps:,} env steps, `{recipe}` recipe: {per_step:.2g} updates per env step "
             f"(the authors': {theirs:.2g}; {'a' if same else 'not a'} reading of sample efficiency).")
+
+
+def folder_version(out: str, figure: str) -> tuple[str, bool]:
+    """A figure folder's recipe tag ("" for the task's experiments recipe) and whether it is the
+    quick version, from its name NAME[_RECIPE][_quick]."""
+    tag = os.path.basename(out.rstrip("/"))[len(figure):]
+    quick = tag.endswith("_quick")
+    return tag.removesuffix("_quick").strip("_"), quick
+
+
+def claim_line(name: str, env: str, recipe: str, res: dict[str, list[dict]]) -> str:
+    """The figure's claim with the axis it judges: the budget and updates per env step of its
+    longest run (BC's rows are already on that run's axis)."""
+    line = claim(name, res)
+    if name == "fig6":
+        return line
+    last = max((rows[-1] for rows in res.values()), key=lambda r: r["env_steps"])
+    return f"{line} {axis_note(env, recipe, last['env_steps'], last['updates'] / last['env_steps'])}"
 
 
 def rows_from_csv(path: str) -> dict[str, list[dict]]:
@@ -322,13 +338,11 @@ def redraw(root: str = "results/figures", log=print) -> list[str]:
         if s.get("figure") in ("fig2", "fig6") or not os.path.exists(csv_path):
             continue
         res = rows_from_csv(csv_path)
-        tag = os.path.basename(out)[len(s["figure"]):].removesuffix("_quick").strip("_")
-        recipe = tag or recipes.default_name(s["env"], "experiments")
-        seeds = len(_seed_list(next(iter(res.values()))[-1]))
+        recipe = folder_version(out, s["figure"])[0] or recipes.default_name(s["env"], "experiments")
+        seeds = len(_seed_coverages(next(iter(res.values()))[-1]))
         write(res, out, f"{s['figure']}: {s['env']}, {seeds} seeds, `{recipe}` recipe", env=s["env"],
               reference=(s["figure"] == "fig3"), recipes={label: recipe for label in res})
-        last = max((rows[-1] for rows in res.values()), key=lambda r: r["env_steps"])
-        s["claim"] = f"{claim(s['figure'], res)} {axis_note(s['env'], recipe, last['env_steps'], last['updates'] / last['env_steps'])}"
+        s["claim"] = claim_line(s["figure"], s["env"], recipe, res)
         s["table"] = _table(res)
         with open(path, "w") as f:
             json.dump(s, f, indent=2)
@@ -337,10 +351,6 @@ def redraw(root: str = "results/figures", log=print) -> list[str]:
         done.append(out)
         log(f"redrew {out}")
     return done
-
-
-def _seed_list(row: dict) -> list[float]:
-    return [v for k, v in row.items() if k.startswith("coverage_seed")]
 
 
 def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
@@ -360,11 +370,8 @@ def disc_claim(run_dir: str, goal=(-17.0, -17.0)) -> str:
 def final_per_seed(curves_csv: str, k: int = 2) -> dict[str, np.ndarray]:
     """Each variant's final score per seed from a figure's curves.csv: the seed's coverage
     averaged over the variant's last ``k`` evaluations."""
-    by: dict[str, list[list[float]]] = {}
-    with open(curves_csv, newline="") as f:
-        for r in csv.DictReader(f):
-            by.setdefault(r["label"], []).append([float(x) for x in r["coverage_per_seed"].split()])
-    return {label: np.mean(np.array(rows[-k:]), axis=0) for label, rows in by.items()}
+    return {label: np.mean([_seed_coverages(r) for r in rows[-k:]], axis=0)
+            for label, rows in rows_from_csv(curves_csv).items()}
 
 
 def aggregates_md(out: str) -> str:
@@ -429,11 +436,9 @@ def report(root: str = "results/figures", out: str = "docs/figures.md") -> str:
              "say what this short run shows (mostly: nothing learned yet but BC), not what the paper's",
              "budget would. The full versions (5 seeds; 1.8M / 650k / 1.2M env steps) are marked `full`.", ""]
     lines += ["| env | figure | version | claim |", "|---|---|---|---|"]
-    def ver(s: dict) -> str:  # from the folder name: NAME[_RECIPE][_quick]
-        tag = os.path.basename(s["_dir"].rstrip("/"))[len(s["figure"]):]
-        quick = tag.endswith("_quick")
-        sched = tag[:-len("_quick")] if quick else tag
-        return ("quick" if quick else "full") + (f", `{sched.strip('_')}` recipe" if sched else "")
+    def ver(s: dict) -> str:
+        sched, quick = folder_version(s["_dir"], s["figure"])
+        return ("quick" if quick else "full") + (f", `{sched}` recipe" if sched else "")
     lines += [f"| {s['env']} | {s['figure']} | {ver(s)} | {s['claim']} |" for s in sums]
     lines.append("")
     for s in sums:

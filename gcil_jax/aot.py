@@ -17,6 +17,7 @@ unreadable file is ignored and replaced.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import glob
 import hashlib
 import importlib.metadata
@@ -31,9 +32,6 @@ import numpy as np
 
 FOLDER = "gcil-jax-exported"
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
-_SOURCES: list[str] = []
-
-
 OFF_ENV = "GCIL_JAX_EXPORT"  # "0": never export or load (trace every run, as without this module)
 
 
@@ -46,20 +44,19 @@ def folder() -> str | None:
     return os.path.join(base, FOLDER)
 
 
+@functools.cache
 def _sources_digest() -> str:
     """A digest of every Python source of the package (its tasks included, wherever installed)."""
-    if not _SOURCES:
-        roots = {_PACKAGE}
-        envs = sys.modules.get("gcil_jax.envs")
-        if envs is not None and getattr(envs, "__file__", None):
-            roots.add(os.path.dirname(os.path.abspath(envs.__file__)))
-        h = hashlib.sha256()
-        for root in sorted(roots):
-            for path in sorted(glob.glob(os.path.join(root, "**", "*.py"), recursive=True)):
-                with open(path, "rb") as f:
-                    h.update(path.encode() + b"\0" + f.read())
-        _SOURCES.append(h.hexdigest())
-    return _SOURCES[0]
+    roots = {_PACKAGE}
+    envs = sys.modules.get("gcil_jax.envs")
+    if envs is not None and getattr(envs, "__file__", None):
+        roots.add(os.path.dirname(os.path.abspath(envs.__file__)))
+    h = hashlib.sha256()
+    for root in sorted(roots):
+        for path in sorted(glob.glob(os.path.join(root, "**", "*.py"), recursive=True)):
+            with open(path, "rb") as f:
+                h.update(path.encode() + b"\0" + f.read())
+    return h.hexdigest()
 
 
 def _version(name: str) -> str:
@@ -91,50 +88,50 @@ def key(prog, leaves: list, hyper: dict, demos=None) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
-def chunk(fns, prog, learner, demos=None, log=lambda msg: None, exportable: bool = True) -> tuple[Callable, str]:
+def chunk(fns, prog, learner, demos=None, log=lambda msg: None) -> tuple[Callable, str]:
     """The compiled chunk ``(learner, hyper) -> (learner, infos)`` and how it was obtained:
     ``"loaded"`` (an exported program of this key), ``"exported"`` (traced now and saved) or
-    ``"traced"`` (no folder, several processes, ``exportable`` false: a program known to hold
-    host callbacks, or saving failed)."""
+    ``"traced"`` (no folder, several processes, a program jax cannot export, or saving failed)."""
     from gcil_jax import distributed as dist
 
-    where = folder()
-    if where is None or dist.multi() or not exportable:
+    def traced():
         return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
+
+    where = folder()
+    if where is None or dist.multi():
+        return traced()
     treedef = jax.tree.structure(learner)
     leaves = jax.tree.leaves(learner)
-    path = os.path.join(where, key(prog, leaves, fns.hyper, demos) + ".jaxexport")
+    name = os.path.join(where, key(prog, leaves, fns.hyper, demos))
+    path, never = name + ".jaxexport", name + ".traced"  # never: this program cannot be exported
     exported, how = None, "loaded"
     if os.path.exists(path):
         try:
             with open(path, "rb") as f:
                 exported = jax.export.deserialize(bytearray(f.read()))
-        except Exception as e:  # a damaged or foreign file: trace instead (and replace it)
+        except Exception as e:  # a damaged or foreign file: export again (and replace it)
             log(f"warning: ignoring the exported chunk {path} ({type(e).__name__}: {e})")
-            exported = None
-    never = path[: -len(".jaxexport")] + ".traced"  # this program cannot be exported: do not try again
-    if exported is None and os.path.exists(never):
-        return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
+    elif os.path.exists(never):
+        return traced()
     if exported is None:
         how = "exported"
-        inner = getattr(fns.chunk_fn, "__wrapped__", None) or fns.chunk_fn
 
         def flat_chunk(leaves, hyper):  # plain lists and dicts in and out: nothing to register
-            learner, info = inner(jax.tree.unflatten(treedef, leaves), hyper)
+            learner, info = fns.chunk_fn(jax.tree.unflatten(treedef, leaves), hyper)
             return jax.tree.leaves(learner), info
 
         try:
             exported = jax.export.export(jax.jit(flat_chunk, donate_argnums=0))(leaves, fns.hyper)
             blob = exported.serialize()
         except (NotImplementedError, ValueError, TypeError) as e:
-            # e.g. C MuJoCo's host callbacks, which jax.export cannot serialise: trace as usual
+            # e.g. C MuJoCo's host callbacks, which jax.export cannot serialise: mark it, trace as usual
             try:
                 os.makedirs(where, exist_ok=True)
                 with open(never, "w") as f:
                     f.write(f"{type(e).__name__}: {e}\n")
             except OSError:
                 pass
-            return fns.chunk_fn.lower(learner, fns.hyper).compile(), "traced"
+            return traced()
         try:
             os.makedirs(where, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")
@@ -150,5 +147,4 @@ def chunk(fns, prog, learner, demos=None, log=lambda msg: None, exportable: bool
         out, info = compiled(jax.tree.leaves(learner), hyper)
         return jax.tree.unflatten(treedef, out), info
 
-    run.memory_analysis = compiled.memory_analysis
     return run, how

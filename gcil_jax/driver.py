@@ -315,9 +315,7 @@ def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, 
                    if b.obs.shape[0] > prog.seeds else ""))
 
         t0 = time.perf_counter()
-        # C MuJoCo steps through host callbacks, which jax.export cannot save: trace those
-        host_cb = getattr(getattr(env, "physics", None), "backend", None) == "mujoco"
-        compiled, how = aot.chunk(fns, prog, learner, demos, log, exportable=not host_cb)
+        compiled, how = aot.chunk(fns, prog, learner, demos, log)
         what = f"{prog.seeds} seed{'s' if prog.seeds > 1 else ''}" if len(tracks) == 1 else \
             f"{len(tracks)} configs x {tracks[0].cfg.seeds} seeds"
         log(f"compiled chunk in {time.perf_counter() - t0:.1f} s{' (exported program loaded)' if how == 'loaded' else ''} "
