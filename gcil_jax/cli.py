@@ -300,7 +300,7 @@ def parser() -> argparse.ArgumentParser:
     _checkpoint_flag(pl, " (coverage and disc maps)")
     for sp in sub.choices.values():
         sp.add_argument("--no-compile-cache", action="store_true",
-                        help="do not read or write the persistent compilation cache (default: on, in "
+                        help="do not read or write the persistent compilation cache, nor the exported chunk kept beside it (default: on, in "
                              "~/.cache/gcil-jax/xla or $GCIL_JAX_CACHE_DIR; GCIL_JAX_COMPILE_CACHE=0 also turns it off)")
     p.subcommands = sub.choices
     return p
