@@ -73,6 +73,11 @@ class Config:
                           "with critic targets capped at 0 (the authors' Fetch code)",
                           choices=("paper", "original", "capped"))
     delta: float = opt(0.3, "method", "weight of the discriminator reward", lo=0.0, hi=1.0)
+    delta_anneal: float = opt(1.0, "method", "factor on delta per delta-anneal-every rollouts (Algorithm 1 anneals "
+                              "delta; the authors' code: 0.9 per outer iteration, off in their logged runs); "
+                              "1 = constant", lo=0.0, hi=1.0)
+    delta_anneal_every: int = opt(250, "method", "rollouts between delta annealing steps (the authors' Four Rooms "
+                                  "outer iteration: 250)", lo=1)
     train_success: str = opt("threshold", "method", "training success (indicator reward, termination) of a sampled "
                              "transition: threshold = the task's test; exact = only goal == next achieved goal, the "
                              "paper's 1[s' == g] (the authors' HER runs); stored = the flag the episode recorded "
@@ -147,6 +152,8 @@ class Config:
     disc_init: str = opt("lecun", "discriminator", "weight init: lecun (flax's), orthogonal (gain 1, the authors'), "
                          "glorot", choices=NET_INITS)
     disc_lr: float = opt(1e-3, "discriminator", "discriminator Adam learning rate", lo=0.0, lo_open=True)
+    disc_lr_decay: bool = opt(False, "discriminator", "the discriminator's learning rate follows lr-decay too (over "
+                              "its own updates); off = constant")
     disc_batch_size: int = opt(256, "discriminator", "agent and expert samples per discriminator update, each", lo=1)
     disc_relabel_p: float | None = opt(0.0, "discriminator", "hindsight relabel probability of the agent samples D "
                                        "trains on (0: none, the authors' code); auto = the policy's (relabel-p, 0 "
@@ -338,10 +345,11 @@ ADDED: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": 
                          "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
                          "goal_norm": "achieved", "full_episodes": False, "pusher_dynamics": "light",
                          "sample_window": 0, "demo_seeding": "shared", "stack_goal": "random", "stack_height": 0.05,
-                         "arm_collisions": "auto"}
+                         "arm_collisions": "auto", "delta_anneal": 1.0, "delta_anneal_every": 250,
+                         "disc_lr_decay": False}
 # Options that were removed, with the value at which they had no effect.
 REMOVED: dict[str, Any] = {"twin_q": False, "target_noise": 0.0, "action_l2": 0.0, "disc_norm": False,
-                           "polyak_per_update": False, "delta_anneal": 1.0}
+                           "polyak_per_update": False}
 # The old ``schedule`` presets as recipes: (task, schedule) -> recipe; schedules not listed keep their name.
 SCHEDULE_AS_RECIPE = {("fetch_pick_and_place", "paper"): "tuned"}
 

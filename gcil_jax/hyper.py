@@ -21,7 +21,7 @@ from gcil_jax.config import Config
 
 # Numbers that change no shape and no branch of the program (learning rates, reward and
 # relabeling weights, exploration, penalties); everything else groups a sweep into programs.
-PER_ROW = ("actor_lr", "critic_lr", "disc_lr", "lr_final", "delta", "polyak", "gamma", "relabel_p",
+PER_ROW = ("actor_lr", "critic_lr", "disc_lr", "lr_final", "delta", "delta_anneal", "polyak", "gamma", "relabel_p",
            "expert_relabel_p", "disc_relabel_p", "random_eps", "noise_eps", "gp_weight", "bc_beta", "bc_anneal",
            "demo_eps", "demo_sigma")
 

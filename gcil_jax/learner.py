@@ -57,11 +57,15 @@ def total_updates(cfg: Config, env: GoalEnv) -> int:
     return n_iters(cfg, env) * cfg.cycles_per_chunk * cfg.chunks_per_iter * cfg.updates_per_cycle
 
 
-def lr_schedule(cfg: Config, env: GoalEnv, lr: float):
-    """Constant ``lr``, or a linear decay to ``lr * lr_final`` over the run's updates."""
-    if cfg.lr_decay == "none":
+def lr_schedule(cfg: Config, env: GoalEnv, lr: float, disc: bool = False):
+    """Constant ``lr``, or a linear decay to ``lr * lr_final`` over the run's policy updates
+    (``disc``: the discriminator's, over its own updates, where ``disc_lr_decay`` is on)."""
+    if cfg.lr_decay == "none" or (disc and not cfg.disc_lr_decay):
         return lr
-    return optax.linear_schedule(lr, lr * cfg.lr_final, total_updates(cfg, env))
+    n = total_updates(cfg, env)
+    if disc:
+        n = n // cfg.updates_per_cycle * cfg.disc_updates_per_cycle
+    return optax.linear_schedule(lr, lr * cfg.lr_final, max(n, 1))
 
 
 # ---------------------------------------------------------------- networks and optimisers
@@ -89,7 +93,7 @@ def optimisers(cfg: Config, env: GoalEnv) -> tuple[optax.GradientTransformation,
     """Adam for actor, critic and discriminator at ``cfg``'s learning rates (Python numbers, or
     one row's traced values: the optimiser states do not depend on them)."""
     return (optax.adam(lr_schedule(cfg, env, cfg.actor_lr)), optax.adam(lr_schedule(cfg, env, cfg.critic_lr)),
-            optax.adam(cfg.disc_lr))
+            optax.adam(lr_schedule(cfg, env, cfg.disc_lr, disc=True)))
 
 
 def with_rates(m: Model, cfg: Config, env: GoalEnv) -> Model:

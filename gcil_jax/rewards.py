@@ -18,7 +18,7 @@ LOG_EPS = float(np.log(np.float32(1e-8)))  # the log-D reward's floor, log(1e-8)
 
 
 class Reward(NamedTuple):
-    fn: Callable  # (disc_params, batch) -> (reward, success), both [B]
+    fn: Callable  # (learner, batch) -> (reward, success), both [B]
     lo: float  # critic targets are clipped to [lo, hi]
     hi: float
 
@@ -30,19 +30,28 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
         r = 1[success]                                                   (without)
 
     with ``w_task`` by ``reward_mix``: paper 1 - delta (Algorithm 1), original 0 (log D only),
-    capped 1.  ``success`` is the task's test (``train_success="threshold"``) or an exact match
+    capped 1; ``delta`` is annealed by ``delta_anneal`` per ``delta_anneal_every`` of the
+    learner's rollouts (Algorithm 1), constant at the default factor 1.
+    ``success`` is the task's test (``train_success="threshold"``) or an exact match
     ``g == next achieved goal`` (``"exact"``); episodes terminate there.  Critic targets are
-    clipped below at ``delta * log(1e-8) / (1 - gamma)`` and above at ``w_task`` (``capped``:
-    at 0, so a success's target is 0 whatever D says); without a discriminator to [0, 1].
+    clipped below at ``delta * log(1e-8) / (1 - gamma)`` and above at ``w_task`` (``paper`` with
+    delta annealed: at 1, the largest ``w_task``; ``capped``: at 0, so a success's target is 0
+    whatever D says); without a discriminator to [0, 1].
     D sees raw (unnormalised) inputs, as the authors' did."""
-    if cfg.uses_disc:
-        w_task = {"paper": 1.0 - cfg.delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix]
+    if cfg.uses_disc:  # the bounds hold for every annealed delta (it only shrinks)
         lo = cfg.delta * LOG_EPS / (1.0 - gamma)
-        hi = 0.0 if cfg.reward_mix == "capped" else w_task
+        hi = {"paper": 1.0 - cfg.delta * (cfg.delta_anneal >= 1.0), "original": 0.0, "capped": 0.0}[cfg.reward_mix]
     else:
-        w_task, lo, hi = 1.0, 0.0, 1.0
+        lo, hi = 0.0, 1.0
 
-    def fn(disc_params, batch: rb.Transition):
+    def weights(rollouts):  # (w_task, delta) after ``rollouts`` rollouts
+        if not cfg.uses_disc:
+            return 1.0, 0.0
+        delta = cfg.delta * cfg.delta_anneal ** (rollouts // cfg.delta_anneal_every).astype(jnp.float32)
+        return {"paper": 1.0 - delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix], delta
+
+    def fn(learner, batch: rb.Transition):
+        w_task, delta = weights(learner.rollouts)
         if cfg.train_success == "exact":
             success = jnp.all(jnp.abs(batch.next_ag - batch.goal) < 1e-6, axis=-1).astype(jnp.float32)
         elif cfg.train_success == "stored":
@@ -52,7 +61,7 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
         reward = w_task * success
         if cfg.uses_disc:
             x = disc_features(cfg.disc_input, batch.obs, batch.action, batch.next_obs, batch.goal)
-            reward = reward + cfg.delta * gail_reward(disc_params, disc_apply, x)
+            reward = reward + delta * gail_reward(learner.disc, disc_apply, x)
         return reward, success
 
     return Reward(fn, lo, hi)

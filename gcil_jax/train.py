@@ -121,7 +121,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None"
     init_jit = jax.jit(lambda ids, h: seeds.split(jax.vmap(make_init(cfg, env, m, demos)))(seeds.pad(ids), h))
 
     def target(learner, batch):
-        r, done = reward.fn(learner.disc, batch)
+        r, done = reward.fn(learner, batch)
         return td_target(learner.target_actor, learner.target_critic, m.nets, learner.norm, batch, r, done, gamma,
                          reward.lo, reward.hi)
 
@@ -132,7 +132,7 @@ def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None"
         evaluate=on_seeds(ev.coverage), evaluate_goals=on_seeds(ev.goals), evaluate_metrics=on_seeds(ev.metrics),
         policy=jax.jit(lambda L, o, g: act(m.nets, L, o, g)),
         disc_logit=jax.jit(lambda L, o, a, o2, g: m.disc_apply(L.disc, disc_features(cfg.disc_input, o, a, o2, g))),
-        reward=jax.jit(lambda L, batch: reward.fn(L.disc, batch)),
+        reward=jax.jit(reward.fn),
         target=jax.jit(target), demo_q=jax.jit(ev.demo_q),
         update_one=up.update, disc_update_one=up.disc_update, nets=m.nets)
 

@@ -41,7 +41,7 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
         beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
-            r, done = reward.fn(learner.disc, batch)
+            r, done = reward.fn(learner, batch)
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
                 batch, r, done, gamma, reward.lo, reward.hi)

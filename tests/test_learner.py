@@ -163,3 +163,17 @@ def test_q_filter_keeps_bc_only_where_the_expert_action_beats_the_policy():
         np.testing.assert_allclose(float(loss), -q(np.asarray(pi)) + 0.5 * bc_want, rtol=1e-5)
         if q_filter:
             np.testing.assert_allclose(float(info["q_filter_frac"]), keep.mean(), rtol=1e-6)
+
+
+def test_the_discriminator_rate_decays_over_its_own_updates_only_when_asked(env):
+    from gcil_jax.learner import lr_schedule
+
+    # the tiny run: 2 iterations x 2 chunks x 2 cycles, 4 policy and 2 discriminator updates per cycle
+    cfg = tiny(algo="goalgail", lr_decay="linear", lr_final=0.1, disc_updates_per_cycle=2)
+    n_policy, n_disc = 2 * 2 * 2 * 4, 2 * 2 * 2 * 2
+    assert lr_schedule(cfg, env, 1e-3, disc=True) == 1e-3  # off: constant, whatever lr-decay says
+    pol = lr_schedule(cfg, env, 1e-3)
+    on = lr_schedule(tiny(algo="goalgail", lr_decay="linear", lr_final=0.1, disc_lr_decay=True), env, 1e-3, disc=True)
+    for f, n in ((pol, n_policy), (on, n_disc)):
+        np.testing.assert_allclose([float(f(0)), float(f(n // 2)), float(f(n))], [1e-3, 0.55e-3, 1e-4], rtol=1e-6)
+    assert lr_schedule(tiny(lr_decay="none", disc_lr_decay=True), env, 1e-3, disc=True) == 1e-3

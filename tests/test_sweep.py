@@ -17,8 +17,9 @@ from gcil_jax import train as tr
 TIMING = {"wall_time", "env_steps_per_s", "updates_per_s", "eval_s"}
 # goalgail with per-seed built-in demos: every per-row value is read somewhere (the expert's noise
 # differs, so each row draws its own demos)
-BASE = tiny(algo="goalgail", disc_updates_per_cycle=2, devices=1)
-POINTS = [dict(delta=0.1, actor_lr=3e-4, critic_lr=2e-3, gp_weight=1.0, relabel_p=0.5, noise_eps=0.3, polyak=0.9,
+# (delta annealed every 2 rollouts: a row's annealing factor reaches its reward within the chunk)
+BASE = tiny(algo="goalgail", disc_updates_per_cycle=2, devices=1, delta_anneal_every=2)
+POINTS = [dict(delta=0.1, delta_anneal=0.5, actor_lr=3e-4, critic_lr=2e-3, gp_weight=1.0, relabel_p=0.5, noise_eps=0.3, polyak=0.9,
                demo_eps=0.2, gamma=0.97),
           dict(delta=0.5, actor_lr=1e-3, critic_lr=1e-3, gp_weight=10.0, relabel_p=0.8, noise_eps=0.1, polyak=0.95,
                demo_eps=0.0, gamma=0.99)]
@@ -48,16 +49,16 @@ def test_row_i_of_a_sweep_equals_the_single_run_of_its_point(env):
     for _ in range(2):
         Lw, info_w = swept.chunk(Lw)
     assert tr.TRACE_COUNT["chunk"] - before == 1  # the whole grid: one trace, one compile
-    for i, cfg in enumerate(cfgs):
-        single = _build([cfg], env)
-        Ls = single.init(jnp.array([0]))
-        for _ in range(2):
-            Ls, info_s = single.chunk(Ls)
-        for a, b in zip(jax.tree.leaves(Lw), jax.tree.leaves(Ls)):
-            _close(np.asarray(a[i]), np.asarray(b[0]))
-        for k in info_s:
-            np.testing.assert_allclose(np.asarray(info_w[k])[i], np.asarray(info_s[k])[0], rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(np.asarray(swept.evaluate(Lw))[i], np.asarray(single.evaluate(Ls))[0])
+    # row 0 against its single run (the sweep-driver test below checks row 1 against its plain run)
+    single = _build(cfgs[:1], env)
+    Ls = single.init(jnp.array([0]))
+    for _ in range(2):
+        Ls, info_s = single.chunk(Ls)
+    for a, b in zip(jax.tree.leaves(Lw), jax.tree.leaves(Ls)):
+        _close(np.asarray(a[0]), np.asarray(b[0]))
+    for k in info_s:
+        np.testing.assert_allclose(np.asarray(info_w[k])[0], np.asarray(info_s[k])[0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(swept.evaluate(Lw))[0], np.asarray(single.evaluate(Ls))[0])
     # the rows really differ (the values reach the program): demos, actor, critic
     assert not np.allclose(np.asarray(Lw.expert.obs[0]), np.asarray(Lw.expert.obs[1]))
     assert not np.allclose(np.asarray(jax.tree.leaves(Lw.actor)[0][0]), np.asarray(jax.tree.leaves(Lw.actor)[0][1]))
