@@ -119,6 +119,17 @@ for _i, _j in FREE_CELLS:
         ]
 
 
+# Names of the regions (REGION_OF_CELL's ids), for reports per room.
+REGION_NAMES = ("top-right room (start)", "door (-8, -2)", "top-left room", "door (-14, -8)",
+                "bottom-left room", "door (-8, -14)", "bottom-right room", "door (-2, -8)")
+
+
+def region_of(p) -> np.ndarray:
+    """Region ids (REGION_NAMES) of points ``[..., 2]`` in free cells."""
+    c = np.asarray(cell_index(jnp.asarray(p)))
+    return REGION_OF_CELL[c[..., 0], c[..., 1]]
+
+
 def cell_index(p: jax.Array) -> jax.Array:
     """Integer cell indices ``[..., 2]`` of points ``[..., 2]`` (clipped to the grid)."""
     return jnp.clip(jnp.floor(p + OFFSET + 0.5).astype(jnp.int32), 0, GRID - 1)

@@ -1,7 +1,8 @@
-"""What does a trained MuJoCo-task policy do?  ``python -m gcil_jax.experiments.probe RUN_DIR``
+"""What does a trained policy do?  ``python -m gcil_jax.experiments.probe RUN_DIR``
 
-Rolls the run's deterministic policy (``--seed-index``, default 0) out on the task's evaluation
-goals and prints what it does with the object.  Block Pusher: how often and how far the block
+Rolls the run's deterministic policy (``--seed-index``, default 0; ``--checkpoint``, default the
+best) out on the task's evaluation goals and prints what it does.  Four Rooms: coverage per room
+and door.  Block Pusher: how often and how far the block
 moved, in which direction, how close the agent got to its own (a, b) goal.  Pick & Place: how
 close the gripper came to the cube, how often the cube moved or was lifted, how close it came to
 its goal (Stack Two: each cube's, and how many episodes start as successes).  All: the discriminator's mean logit on the expert's transitions against the
@@ -19,16 +20,14 @@ import sys
 import numpy as np
 
 
-def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> dict:
+def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None, checkpoint: str | int = "best") -> dict:
     import jax
     import jax.numpy as jnp
 
     from gcil_jax.demos import collect_episodes, sampled_part
     from gcil_jax.driver import load_demos, restore_run
 
-    cfg, env, fns, learner, _ = restore_run(run_dir)
-    if cfg.env not in ("block_pusher", "fetch_pick_and_place", "fetch_stack_two"):
-        raise ValueError(f"run {run_dir!r} is {cfg.env}; the probe reads block_pusher and Fetch runs")
+    cfg, env, fns, learner, _ = restore_run(run_dir, checkpoint=checkpoint)
     if not 0 <= seed_index < cfg.seeds:
         raise ValueError(f"--seed-index must be in [0, {cfg.seeds - 1}]")
     one = jax.tree.map(lambda x: x[seed_index], learner)
@@ -43,7 +42,12 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None) -> 
                                  goals.shape[0], goals)
     obs, g = np.asarray(eps.obs), np.asarray(goals)
     out = {"episodes": int(obs.shape[0]), "success": float(np.mean(np.asarray(succ)))}
-    if cfg.env == "block_pusher":  # obs: agent xy, block xy, block velocity
+    if cfg.env == "four_rooms":  # coverage per room and door (the farthest room is the start's opposite)
+        from gcil_jax.envs.four_rooms import REGION_NAMES, region_of
+
+        reg, ok = region_of(g), np.asarray(succ).astype(bool)
+        out.update({f"coverage {name}": float(ok[reg == r].mean()) for r, name in enumerate(REGION_NAMES)})
+    elif cfg.env == "block_pusher":  # obs: agent xy, block xy, block velocity
         moved = obs[:, -1, 2:4] - obs[:, 0, 2:4]
         out.update({"block_moved_share": float(np.mean(np.linalg.norm(moved, axis=-1) > 0.05)),
                     "block_mean_displacement_xy": np.round(moved.mean(0), 3).tolist(),
@@ -107,11 +111,14 @@ def main(argv=None) -> int:
     p.add_argument("--seed-index", type=int, default=0)
     p.add_argument("--policy-from", metavar="RUN_DIR", default=None,
                    help="roll out this other run's policy (same task), scored by RUN_DIR's discriminator")
+    p.add_argument("--checkpoint", default="best", metavar="best|latest|STEP",
+                   help="which of RUN_DIR's checkpoints (as gcil-jax eval's --checkpoint)")
     a = p.parse_args(argv)
     from gcil_jax.driver import TrainingError
 
     try:
-        for k, v in probe(a.run_dir, a.seed_index, a.policy_from).items():
+        step = int(a.checkpoint) if a.checkpoint.isdigit() else a.checkpoint
+        for k, v in probe(a.run_dir, a.seed_index, a.policy_from, step).items():
             print(f"{k}: {v}")
     except (ValueError, FileNotFoundError, TrainingError) as e:
         print(f"probe: error: {e}", file=sys.stderr)

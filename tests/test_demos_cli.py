@@ -268,6 +268,14 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     assert main(["eval", str(out)]) == 0  # the default: the best iteration's step
     res = json.loads(capsys.readouterr().out)
     assert abs(res["coverage"] - max(r["coverage"] for r in rows)) < 1e-6 and "best" in res["checkpoint"]
+    # the probe's rollouts are the evaluation's: its per-room coverages add up to the last row's coverage
+    from gcil_jax.envs.four_rooms import REGION_NAMES, region_of, FREE_CENTRES
+    from gcil_jax.experiments.probe import probe
+
+    pr = probe(str(out), checkpoint="latest")
+    counts = np.bincount(region_of(FREE_CENTRES), minlength=len(REGION_NAMES))
+    total = sum(n * pr[f"coverage {name}"] for n, name in zip(counts, REGION_NAMES)) / counts.sum()
+    assert abs(pr["success"] - rows[-1]["coverage"]) < 1e-6 and abs(total - pr["success"]) < 1e-6
     # the same --out again: refused in one line, the run left as it was; --overwrite starts afresh
     args = ["train", "--algo", "bc_her", "--hidden", "16,16", "--n-envs", "2", "--updates-per-cycle", "2",
             "--cycles-per-chunk", "1", "--chunks-per-iter", "2", "--batch-size", "16", "--expert-batch-size", "8",

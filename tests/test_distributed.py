@@ -52,15 +52,15 @@ def test_two_processes_log_what_one_process_logs_and_resume_on_one(tmp_path):
     assert [p.returncode for p in procs] == [0, 0], outs
     assert "iteration 2/2" in outs[0] and "iteration" not in outs[1]  # process 0 alone logs
     assert not os.path.exists(os.path.join(multi, "run.lock"))
-    # one process, two devices: the same split, the same numbers
+    # one process, two devices, uninterrupted for twice as long: the same split, the same numbers
     single = str(tmp_path / "single")
-    run(CFG, single, progress=False, log=lambda m: None, plot=False)
-    _same(_rows(multi), _rows(single))
-    # the two-process run's checkpoint holds every row: it continues on one process as the other does
     longer = dict(total_steps=2 * CFG.total_steps)
-    for out in (multi, single):
-        run(dataclasses.replace(load_run_config(out), **longer), out, resume=True, progress=False,
-            log=lambda m: None, plot=False)
+    run(dataclasses.replace(CFG, **longer), single, progress=False, log=lambda m: None, plot=False)
+    _same(_rows(multi), _rows(single)[:2])
+    # the two-process run's checkpoint holds every row: it continues on one process as the
+    # uninterrupted run went on
+    run(dataclasses.replace(load_run_config(multi), **longer), multi, resume=True, progress=False,
+        log=lambda m: None, plot=False)
     _same(_rows(multi), _rows(single))
     assert len(_rows(multi)) == 4
 

@@ -129,3 +129,11 @@ def test_slide_walls_keep_the_free_axis():
     refuse = fr.FourRooms(walls="refuse")
     np.testing.assert_allclose(refuse.step(s, jnp.array([-1.0, 1.0])).obs, [-7.3, 0.0])
     assert (refuse.version, env.version, fr.FourRooms().walls) == (1, 2, "slide")  # the trainer's default
+
+
+def test_regions_are_four_rooms_of_121_cells_and_four_doors():
+    from gcil_jax.envs.four_rooms import FREE_CENTRES, REGION_NAMES, region_of
+
+    counts = np.bincount(region_of(FREE_CENTRES), minlength=len(REGION_NAMES))
+    assert counts.tolist() == [121, 1] * 4
+    assert region_of(np.array([[0.0, 0.0], [-14.0, -14.0], [-8.0, -2.0]])).tolist() == [0, 4, 1]
