@@ -78,6 +78,7 @@ class Config:
                               "1 = constant", lo=0.0, hi=1.0)
     delta_anneal_every: int = opt(250, "method", "rollouts between delta annealing steps (the authors' Four Rooms "
                                   "outer iteration: 250)", lo=1)
+    delta_anneal_from: int = opt(0, "method", "rollouts before delta annealing starts (0: from the first)", lo=0)
     train_success: str = opt("threshold", "method", "training success (indicator reward, termination) of a sampled "
                              "transition: threshold = the task's test; exact = only goal == next achieved goal, the "
                              "paper's 1[s' == g] (the authors' HER runs); stored = the flag the episode recorded "
@@ -345,7 +346,7 @@ ADDED: dict[str, Any] = {"lr_decay": "none", "lr_final": 0.0, "disc_relabel_p": 
                          "train_success": "threshold", "net_init": "lecun", "disc_init": "lecun",
                          "goal_norm": "achieved", "full_episodes": False, "pusher_dynamics": "light",
                          "sample_window": 0, "demo_seeding": "shared", "stack_goal": "random", "stack_height": 0.05,
-                         "arm_collisions": "auto", "delta_anneal": 1.0, "delta_anneal_every": 250,
+                         "arm_collisions": "auto", "delta_anneal": 1.0, "delta_anneal_every": 250, "delta_anneal_from": 0,
                          "disc_lr_decay": False}
 # Options that were removed, with the value at which they had no effect.
 REMOVED: dict[str, Any] = {"twin_q": False, "target_noise": 0.0, "action_l2": 0.0, "disc_norm": False,

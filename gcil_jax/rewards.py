@@ -31,7 +31,8 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
 
     with ``w_task`` by ``reward_mix``: paper 1 - delta (Algorithm 1), original 0 (log D only),
     capped 1; ``delta`` is annealed by ``delta_anneal`` per ``delta_anneal_every`` of the
-    learner's rollouts (Algorithm 1), constant at the default factor 1.
+    learner's rollouts after its first ``delta_anneal_from`` (Algorithm 1), constant at the
+    default factor 1.
     ``success`` is the task's test (``train_success="threshold"``) or an exact match
     ``g == next achieved goal`` (``"exact"``); episodes terminate there.  Critic targets are
     clipped below at ``delta * log(1e-8) / (1 - gamma)`` and above at ``w_task`` (``paper`` with
@@ -47,7 +48,8 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
     def weights(rollouts):  # (w_task, delta) after ``rollouts`` rollouts
         if not cfg.uses_disc:
             return 1.0, 0.0
-        delta = cfg.delta * cfg.delta_anneal ** (rollouts // cfg.delta_anneal_every).astype(jnp.float32)
+        steps = jnp.maximum(rollouts - cfg.delta_anneal_from, 0) // cfg.delta_anneal_every
+        delta = cfg.delta * cfg.delta_anneal ** steps.astype(jnp.float32)
         return {"paper": 1.0 - delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix], delta
 
     def fn(learner, batch: rb.Transition):

@@ -255,11 +255,13 @@ def test_capped_reward_mix_gives_successes_target_zero(env, demos):
     assert (y_c[succ] == 0.0).all() and (y_o[succ] < 0.0).all()  # original: delta log D < 0
     np.testing.assert_allclose(y_c[~succ], y_o[~succ], atol=1e-6)
     # --delta-anneal (Algorithm 1): after 9 rollouts at a factor 0.5 per 4, the paper mix's delta is
-    # 0.3 x 0.5^2 on both terms, r = (1 - d) 1[success] + d log D; at factor 1 it is the recipe's 0.3
+    # 0.3 x 0.5^2 on both terms, r = (1 - d) 1[success] + d log D (0.3 x 0.5 when annealing starts
+    # after 4 rollouts, 0.3 when after 10); at factor 1 it is the recipe's 0.3
     log_d = np.asarray(r_o) / cfg.delta
-    for anneal, d in ((0.5, cfg.delta * 0.25), (1.0, cfg.delta)):
-        paper = make_train(dataclasses.replace(cfg, reward_mix="paper", delta_anneal=anneal, delta_anneal_every=4),
-                           env, demos)
+    for anneal, start, d in ((0.5, 0, cfg.delta * 0.25), (0.5, 4, cfg.delta * 0.5), (0.5, 10, cfg.delta),
+                             (1.0, 0, cfg.delta)):
+        paper = make_train(dataclasses.replace(cfg, reward_mix="paper", delta_anneal=anneal, delta_anneal_every=4,
+                                               delta_anneal_from=start), env, demos)
         r_p, _ = paper.reward(one.replace(rollouts=jnp.int32(9)), batch)
         np.testing.assert_allclose(np.asarray(r_p), (1 - d) * np.asarray(done) + d * log_d, rtol=1e-5, atol=1e-6)
 
