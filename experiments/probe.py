@@ -111,14 +111,14 @@ def main(argv=None) -> int:
     p.add_argument("--seed-index", type=int, default=0)
     p.add_argument("--policy-from", metavar="RUN_DIR", default=None,
                    help="roll out this other run's policy (same task), scored by RUN_DIR's discriminator")
-    p.add_argument("--checkpoint", default="best", metavar="best|latest|STEP",
-                   help="which of RUN_DIR's checkpoints (as gcil-jax eval's --checkpoint)")
-    a = p.parse_args(argv)
+    from gcil_jax.cli import checkpoint_flag
     from gcil_jax.driver import TrainingError
 
+    checkpoint_flag(p)
+    a = p.parse_args(argv)
+
     try:
-        step = int(a.checkpoint) if a.checkpoint.isdigit() else a.checkpoint
-        for k, v in probe(a.run_dir, a.seed_index, a.policy_from, step).items():
+        for k, v in probe(a.run_dir, a.seed_index, a.policy_from, a.checkpoint).items():
             print(f"{k}: {v}")
     except (ValueError, FileNotFoundError, TrainingError) as e:
         print(f"probe: error: {e}", file=sys.stderr)

@@ -99,7 +99,7 @@ def _distributed_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--process-id", type=_int_at_least(0), default=None, metavar="I", help="this process's index")
 
 
-def _checkpoint_flag(p: argparse.ArgumentParser, what: str = "") -> None:
+def checkpoint_flag(p: argparse.ArgumentParser, what: str = "") -> None:
     p.add_argument("--checkpoint", default="best", metavar="best|latest|STEP",
                    help=f"which saved policy{what}: best (highest evaluation coverage, kept beside the two newest; "
                         "the default), latest, or a step number (the folders in RUN_DIR/checkpoints)")
@@ -169,7 +169,7 @@ def parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="evaluate one of a run's checkpoints (coverage; default: the best)")
     e.add_argument("run_dir", metavar="RUN_DIR")
-    _checkpoint_flag(e)
+    checkpoint_flag(e)
     e.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
                    help="override the run's evaluation noise")
 
@@ -178,7 +178,7 @@ def parser() -> argparse.ArgumentParser:
                                     "normaliser included, for any batch size B, lowered for CPU and CUDA. Load it with "
                                     "jax.export.deserialize(open(FILE, 'rb').read()).call(obs, goal).")
     xp.add_argument("run_dir", metavar="RUN_DIR")
-    _checkpoint_flag(xp)
+    checkpoint_flag(xp)
     xp.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds (default 0, the first)")
     xp.add_argument("--out", default=None, metavar="FILE", help="output file (default RUN_DIR/policy.jaxexport)")
     xp.add_argument("--platforms", default="cpu,cuda", help="comma-separated platforms to lower for (default cpu,cuda)")
@@ -189,7 +189,7 @@ def parser() -> argparse.ArgumentParser:
                                     "tasks, a drawn top view for Four Rooms. Goals: --goal, or spread over the task's "
                                     "evaluation goals.")
     rd.add_argument("run_dir", metavar="RUN_DIR")
-    _checkpoint_flag(rd)
+    checkpoint_flag(rd)
     rd.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds (default 0, the first)")
     rd.add_argument("--goal", action="append", default=None, metavar="X,Y,...",
                     help="a goal (goal_dim comma-separated numbers; repeatable: one episode each; one that starts "
@@ -297,7 +297,7 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--goal", type=_point, default=None, help="goal x,y for the discriminator map (default: a far corner)")
     pl.add_argument("--seed-index", type=int, default=0, help="which seed of the run to draw (default 0)")
     pl.add_argument("--out", default=None, help="output PNG (default RUN_DIR/coverage_map.png, disc_map.png or coverage.png)")
-    _checkpoint_flag(pl, " (coverage and disc maps)")
+    checkpoint_flag(pl, " (coverage and disc maps)")
     for sp in sub.choices.values():
         sp.add_argument("--no-compile-cache", action="store_true",
                         help="do not read or write the persistent compilation cache, nor the exported chunk kept beside it (default: on, in "

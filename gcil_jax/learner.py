@@ -62,10 +62,15 @@ def lr_schedule(cfg: Config, env: GoalEnv, lr: float, disc: bool = False):
     (``disc``: the discriminator's, over its own updates, where ``disc_lr_decay`` is on)."""
     if cfg.lr_decay == "none" or (disc and not cfg.disc_lr_decay):
         return lr
-    n = total_updates(cfg, env)
-    if disc:
-        n = n // cfg.updates_per_cycle * cfg.disc_updates_per_cycle
+    per_cycle = cfg.disc_updates_per_cycle if disc else cfg.updates_per_cycle
+    n = n_iters(cfg, env) * cfg.cycles_per_chunk * cfg.chunks_per_iter * per_cycle
     return optax.linear_schedule(lr, lr * cfg.lr_final, max(n, 1))
+
+
+def annealed(value, factor, rollouts: jax.Array, every: int, start: int = 0) -> jax.Array:
+    """``value`` times ``factor`` per ``every`` rollouts after the first ``start`` (the BC
+    weight's and delta's annealing)."""
+    return value * factor ** (jnp.maximum(rollouts - start, 0) // every).astype(jnp.float32)
 
 
 # ---------------------------------------------------------------- networks and optimisers

@@ -10,6 +10,7 @@ import numpy as np
 from gcil_jax.envs.base import GoalEnv
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
+from gcil_jax.learner import annealed
 from gcil_jax.losses import gail_reward
 from gcil_jax.networks import disc_features
 
@@ -39,28 +40,24 @@ def make_reward(cfg: Config, env: GoalEnv, disc_apply: Callable, gamma: float) -
     delta annealed: at 1, the largest ``w_task``; ``capped``: at 0, so a success's target is 0
     whatever D says); without a discriminator to [0, 1].
     D sees raw (unnormalised) inputs, as the authors' did."""
-    if cfg.uses_disc:  # the bounds hold for every annealed delta (it only shrinks)
+    def w_task(delta):
+        return {"paper": 1.0 - delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix] if cfg.uses_disc else 1.0
+
+    if cfg.uses_disc:  # bounds that hold for every annealed delta (it only shrinks; paper's w_task grows to 1)
         lo = cfg.delta * LOG_EPS / (1.0 - gamma)
-        hi = {"paper": 1.0 - cfg.delta * (cfg.delta_anneal >= 1.0), "original": 0.0, "capped": 0.0}[cfg.reward_mix]
+        hi = 0.0 if cfg.reward_mix == "capped" else w_task(cfg.delta * (cfg.delta_anneal >= 1.0))
     else:
         lo, hi = 0.0, 1.0
 
-    def weights(rollouts):  # (w_task, delta) after ``rollouts`` rollouts
-        if not cfg.uses_disc:
-            return 1.0, 0.0
-        steps = jnp.maximum(rollouts - cfg.delta_anneal_from, 0) // cfg.delta_anneal_every
-        delta = cfg.delta * cfg.delta_anneal ** steps.astype(jnp.float32)
-        return {"paper": 1.0 - delta, "original": 0.0, "capped": 1.0}[cfg.reward_mix], delta
-
     def fn(learner, batch: rb.Transition):
-        w_task, delta = weights(learner.rollouts)
+        delta = annealed(cfg.delta, cfg.delta_anneal, learner.rollouts, cfg.delta_anneal_every, cfg.delta_anneal_from)
         if cfg.train_success == "exact":
             success = jnp.all(jnp.abs(batch.next_ag - batch.goal) < 1e-6, axis=-1).astype(jnp.float32)
         elif cfg.train_success == "stored":
             success = stored_success(env, batch).astype(jnp.float32)
         else:
             success = env.is_success(batch.next_ag, batch.goal).astype(jnp.float32)
-        reward = w_task * success
+        reward = w_task(delta) * success
         if cfg.uses_disc:
             x = disc_features(cfg.disc_input, batch.obs, batch.action, batch.next_obs, batch.goal)
             reward = reward + delta * gail_reward(learner.disc, disc_apply, x)

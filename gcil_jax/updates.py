@@ -9,7 +9,7 @@ import optax
 
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
-from gcil_jax.learner import Learner, Model
+from gcil_jax.learner import Learner, Model, annealed
 from gcil_jax.losses import actor_loss, critic_loss, disc_loss
 from gcil_jax.networks import disc_features
 from gcil_jax.rewards import Reward
@@ -38,7 +38,7 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
         expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc or expert_replay else None
         if expert_replay:  # Algorithm 1: Q is fitted (and pi improved) on agent + expert rows
             batch = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), batch, expert)
-        beta = cfg.bc_beta * cfg.bc_anneal ** (learner.rollouts // cfg.bc_anneal_every).astype(jnp.float32)
+        beta = annealed(cfg.bc_beta, cfg.bc_anneal, learner.rollouts, cfg.bc_anneal_every)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
             r, done = reward.fn(learner, batch)
