@@ -361,15 +361,15 @@ def _resume_all(tracks: list[Track], learner, n_dev: int, log):
             parts[i], metas[i], tr.rows = _resume(tr, tr.part(learner), n_dev, log, step=step)
     for tr, m in zip(tracks, metas):
         tr.saved = (m["iteration"], m["step"])
-    if len(tracks) == 1:
+    pad = sharding.SeedSplit(dataclasses.replace(tracks[0].cfg, seeds=sum(t.cfg.seeds for t in tracks),
+                                                 devices=tracks[0].cfg.devices))
+    if len(tracks) == 1 and not pad.extra:
         return parts[0], metas[0]
     # a mid-iteration checkpoint's chunk infos: each track's holds its own rows', put side by side
     infos = [{k: np.concatenate([np.asarray(m["infos"][i][k]) for m in metas]) for k in metas[0]["infos"][i]}
              for i in range(len(metas[0].get("infos", [])))]
-    whole = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
-    pad = sharding.SeedSplit(dataclasses.replace(tracks[0].cfg, seeds=sum(t.cfg.seeds for t in tracks),
-                                                 devices=tracks[0].cfg.devices))
-    whole = pad.pad(whole)
+    # the real rows of every track, then the last repeated to fill the devices (as a fresh run does)
+    whole = pad.pad(jax.tree.map(lambda *xs: np.concatenate(xs), *[dist.gather(p) for p in parts]))
     restored = jax.tree.map(lambda t, x: dist.put(x, t.sharding), learner, whole)
     return restored, {**metas[0], "infos": infos}
 

@@ -185,6 +185,19 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     assert json.loads((tmp_path / "full" / "config.json").read_text())["seed"] == 5
 
 
+def test_resume_of_seeds_padded_to_fill_the_devices(tmp_path):
+    # 3 seeds over 2 devices run as 4 rows (the last repeated); the checkpoint holds the 3 real
+    # ones, and resuming pads them again: the same rows and learner as the uninterrupted run
+    cfg = tiny(algo="bc_her", seeds=3, devices=2)  # test_seed_i's program (one persistent-cache entry)
+    assert sharding.padded_seeds(cfg) == 4
+    full = run(cfg, str(tmp_path / "full"), progress=False, plot=False, log=lambda s: None)
+    run(cfg, str(tmp_path / "part"), max_iters=1, progress=False, plot=False, log=lambda s: None)
+    resumed = run(cfg, str(tmp_path / "part"), resume=True, progress=False, plot=False, log=lambda s: None)
+    assert resumed.status == "done" and _strip(resumed.rows) == _strip(full.rows)
+    for a, b in zip(jax.tree.leaves(full.learner), jax.tree.leaves(resumed.learner)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     out = tmp_path / "run"
     args = [sys.executable, "-m", "gcil_jax.cli", "train", "--algo", "her", "--hidden", "16,16",
