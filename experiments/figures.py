@@ -132,11 +132,12 @@ def run_variant(cfg: Config, run_dir: str, log=print) -> list[dict]:
 
 
 def base_config(env: str, quick: bool, seeds: int | None, total_steps: int | None, recipe: str | None,
-                eval_noise: float = 0.0) -> Config:
+                eval_noise: float | None = None) -> Config:
     """The figure's settings on ``env``: the recipe (default: the task's ``experiments`` recipe) with
     the figure's budget; each variant resolves the recipe again for its method (:func:`variant_config`)."""
     s, t = BUDGET[env]["quick" if quick else "full"]
-    return recipes.resolve(env, recipe, (dict(seeds=seeds or s, total_steps=total_steps or t, eval_noise=eval_noise),),
+    noise = {} if eval_noise is None else {"eval_noise": eval_noise}  # default: the recipe's
+    return recipes.resolve(env, recipe, (dict(seeds=seeds or s, total_steps=total_steps or t, **noise),),
                            purpose="experiments")
 
 

@@ -266,8 +266,9 @@ def parser() -> argparse.ArgumentParser:
     x.add_argument("--recipe", default=None,
                    help="the task's recipe (default: its experiments recipe, fast: the committed figures; "
                         "tuned: the training default; paper: the authors')")
-    x.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=0.0,
-                   help="Gaussian action noise during evaluation (default 0; the authors' protocol: 0.15)")
+    x.add_argument("--eval-noise", type=_field_type(FIELDS["eval_noise"]), default=None,
+                   help="Gaussian action noise during evaluation (default: the recipe's, 0 but for Four Rooms' "
+                        "paper recipe, the authors' protocol: 0.15)")
     x.add_argument("--out", default=None, help="output folder (default results/figures/ENV/NAME[_RECIPE][_quick], "
                                                "no _RECIPE for the task's experiments recipe)")
     x.add_argument("--root", default="results/figures", help="where the per-figure folders go (default results/figures)")

@@ -140,7 +140,10 @@ def test_figure_cli_rejects_bad_input(capsys):
         cli_main(["experiment", "fig3", "--eval-noise", "-0.1"])
     assert "eval-noise must be in [0, 1]" in capsys.readouterr().err
     # the flag reaches the runs' config (the authors evaluated with noise 0.15)
-    assert figures.base_config("four_rooms", True, None, None, "paper", 0.15).eval_noise == 0.15
+    assert figures.base_config("four_rooms", True, None, None, "fast", 0.15).eval_noise == 0.15
+    # by default the recipe's: the authors' noisy evaluation in Four Rooms' paper recipe only
+    assert figures.base_config("four_rooms", True, None, None, "paper").eval_noise == 0.15
+    assert figures.base_config("four_rooms", True, None, None, "fast").eval_noise == 0.0
 
 
 def test_defaults_are_the_tuned_recipe_and_figures_keep_fast():

@@ -172,3 +172,24 @@ def test_old_run_directories_load(tmp_path):
     assert old["schedule"] == "paper" and upgrade(old)["recipe"] == "paper" and upgrade(old)["recipe_version"] == 0
     with pytest.raises(RemovedOptionError, match="twin-q True"):
         upgrade(dict(old, twin_q=True), strict=True)
+
+
+def test_paper_recipes_are_the_authors_launchers():
+    # facts from the authors' launchers and logged variants (REFERENCE.md); the tuned recipes keep their own
+    r = lambda env, algo, name="paper": recipes.resolve(env, name, ({"algo": algo},))  # noqa: E731
+    fr = r("four_rooms", "goalgail")
+    assert (fr.expert_replay_on, fr.expert_relabel_p, fr.eval_noise, fr.buffer_episodes * 300) == (True, 0.8, 0.15, 5_000_100)
+    # their BC term: beta x 0.9 from the first iteration, averaged over 256 + 96 rows
+    assert r("four_rooms", "bc_her").bc_beta == pytest.approx(0.1 * 0.9 * 96 / 352)
+    assert r("fetch_pick_and_place", "bc_her").bc_beta == pytest.approx(1.0 * 0.9 * 96 / 352)
+    assert r("fetch_stack_two", "bc_her").bc_beta == pytest.approx(1.0 * 0.9 * 96 / 352)
+    # Pick & Place: only GAIL and goalGAIL had the 50-step flag to cut episodes at
+    assert [r("fetch_pick_and_place", a).sample_window for a in ("goalgail", "gail", "her", "bc_her", "bc")] == [50, 50, 0, 0, 0]
+    bp = [r("block_pusher", a) for a in ("goalgail", "gail", "her", "bc_her")]
+    assert [c.train_success for c in bp] == ["exact", "stored", "exact", "exact"]
+    assert [c.expert_replay_on for c in bp] == [True, True, False, True] and not bp[2].full_episodes
+    for env, T in (("block_pusher", 100), ("fetch_pick_and_place", 100), ("fetch_stack_two", 150)):
+        assert abs(r(env, "goalgail").buffer_episodes * T - 5e6) < T
+        assert r(env, "goalgail", "tuned").buffer_episodes == 0  # 1e6 transitions
+    assert r("fetch_pick_and_place", "her", "tuned").sample_window == 50
+    assert r("fetch_pick_and_place", "bc_her", "tuned").bc_beta == 0.1
