@@ -20,7 +20,7 @@ ROOT = Path(__file__).parents[1]
 # Every result row the README reports with `gcil-jax train --env E --algo A`: the committed run
 # directories that produced it.
 RESULT_ROWS = [
-    ("four_rooms", "goalgail", "results/four_rooms_tuned/logs/goalgail"),
+    ("four_rooms", "goalgail", "results/sweeps/four_rooms_polyak098/polyak=0.98"),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail"),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12"),
     ("block_pusher", "gail", "results/block_pusher_authors/logs/gail"),
