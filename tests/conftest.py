@@ -49,6 +49,15 @@ def tiny(**kw) -> Config:
     return dataclasses.replace(TINY, **kw)
 
 
+def close_at_scale(a, b):
+    """Equal to float rounding, at the array's own scale: batching rows changes the matmuls'
+    rounding, and four rooms integrates the positions over 300 steps (measured: at most
+    4e-6 of the largest entry after two chunks)."""
+    import numpy as np
+
+    np.testing.assert_array_less(np.abs(a - b), 2e-5 * np.max(np.abs(b)) + 1e-6)
+
+
 def assert_within_bounds(env, eps):
     """Every observation of ``eps`` (the whole horizon) and every goal lies in ``env.bounds()``,
     the box demo files are checked against."""

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import tiny
+from conftest import close_at_scale, tiny
 from gcil_jax import hyper as hp
 from gcil_jax import sweep
 from gcil_jax import train as tr
@@ -24,12 +24,6 @@ POINTS = [dict(delta=0.1, delta_anneal=0.5, actor_lr=3e-4, critic_lr=2e-3, gp_we
           dict(delta=0.5, actor_lr=1e-3, critic_lr=1e-3, gp_weight=10.0, relabel_p=0.8, noise_eps=0.1, polyak=0.95,
                demo_eps=0.0, gamma=0.99)]
 
-
-def _close(a, b):
-    """Equal to float rounding, at the array's own scale: batching rows changes the matmuls'
-    rounding, and four rooms integrates the positions over 300 steps (measured: at most
-    4e-6 of the largest entry after two chunks)."""
-    np.testing.assert_array_less(np.abs(a - b), 2e-5 * np.max(np.abs(b)) + 1e-6)
 
 
 def _build(cfgs, env):
@@ -55,7 +49,7 @@ def test_row_i_of_a_sweep_equals_the_single_run_of_its_point(env):
     for _ in range(2):
         Ls, info_s = single.chunk(Ls)
     for a, b in zip(jax.tree.leaves(Lw), jax.tree.leaves(Ls)):
-        _close(np.asarray(a[0]), np.asarray(b[0]))
+        close_at_scale(np.asarray(a[0]), np.asarray(b[0]))
     for k in info_s:
         np.testing.assert_allclose(np.asarray(info_w[k])[0], np.asarray(info_s[k])[0], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(np.asarray(swept.evaluate(Lw))[0], np.asarray(single.evaluate(Ls))[0])

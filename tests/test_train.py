@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import tiny
+from conftest import close_at_scale, tiny
 from gcil_jax import sharding
 from gcil_jax import train as tr
 from gcil_jax.driver import TrainingError, run
@@ -53,7 +53,7 @@ def test_seed_i_of_a_multi_seed_run_equals_a_single_seed_run(env, demos, tmp_pat
         Ls, _ = single.chunk(Ls)
     assert all(np.shape(v)[0] == 3 for v in jax.tree.leaves(info))  # outputs: the real seeds only
     for a, b in zip(jax.tree.leaves(Lm), jax.tree.leaves(Ls)):
-        np.testing.assert_allclose(np.asarray(a[2]), np.asarray(b[0]), rtol=1e-5, atol=1e-6)
+        close_at_scale(np.asarray(a[2]), np.asarray(b[0]))
     cov = np.asarray(multi.evaluate(Lm))
     assert cov.shape == (3,)
     np.testing.assert_allclose(cov[2], np.asarray(single.evaluate(Ls))[0])
