@@ -111,8 +111,7 @@ class Config:
     lr_final: float = opt(0.0, "learner", "final learning rate as a fraction of the initial one", lo=0.0, hi=1.0)
     net_init: str = opt("lecun", "learner", "actor/critic weight init: lecun (flax's), glorot (TF1's, the authors'), "
                         "orthogonal", choices=NET_INITS)
-    polyak: float = opt(0.98, "learner", "target-network averaging weight, applied once per cycle (the authors': 0.95)",
-                         lo=0.0, hi=1.0)
+    polyak: float = opt(0.95, "learner", "target-network averaging weight, applied once per cycle", lo=0.0, hi=1.0)
     gamma: float | None = opt(None, "learner", "discount; auto = the task's (Four Rooms 1 - 1/T, Block Pusher 0.99, "
                               "Fetch 0.98)", lo=0.0, hi=1.0, lo_open=True, hi_open=True, none=AUTO)
     batch_size: int = opt(256, "learner", "agent transitions per update", lo=1)
@@ -171,7 +170,7 @@ class Config:
                        "giving each the smallest share; a count that does not divide seeds repeats the last seed; "
                        "0 = all of this machine's. A resource setting: resume may change it", lo=0)
     recipe: str = opt("tuned", "run", "the task's recipe this config was resolved from (gcil_jax/recipes/TASK.toml)")
-    recipe_version: int = opt(4, "run", "version of that recipe file", lo=0)
+    recipe_version: int = opt(5, "run", "version of that recipe file", lo=0)
 
     # ---------------------------------------------------------------- derived switches
     @property

@@ -20,7 +20,7 @@ ROOT = Path(__file__).parents[1]
 # Every result row the README reports with `gcil-jax train --env E --algo A`: the committed run
 # directories that produced it.
 RESULT_ROWS = [
-    ("four_rooms", "goalgail", "results/sweeps/four_rooms_polyak098/polyak=0.98"),
+    ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95"),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail"),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12"),
     ("block_pusher", "gail", "results/block_pusher_authors/logs/gail"),
@@ -57,7 +57,7 @@ def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir):
 
 def test_four_rooms_default_is_the_base_and_figures_use_fast():
     cfg = _train_config(parser().parse_args(["train"]))
-    assert _settings(cfg) == _settings(Config()) and cfg.recipe == "tuned"
+    assert _settings(cfg) == _settings(dataclasses.replace(Config(), buffer_episodes=16667)) and cfg.recipe == "tuned"
     fast = recipes.resolve("four_rooms", purpose="experiments")
     assert fast.recipe == "fast" and fast.hidden == (64, 64) and fast.lr_decay == "none"
     assert fast.disc_relabel_p is None  # "auto": the policy's
