@@ -312,7 +312,8 @@ def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, 
             log(f"replay buffer: {b.obs.shape[1]} episodes x {b.obs.shape[2] - 1} steps per seed, "
                 f"{rb.nbytes(b) / 2**20:.1f} MiB for {what}"
                 + (f" + {b.obs.shape[0] - prog.seeds} repeated to fill {n_dev} devices"
-                   if b.obs.shape[0] > prog.seeds else ""))
+                   if b.obs.shape[0] > prog.seeds else "")
+                + "; " + buffer_fill_note(b.obs.shape[1], env.horizon, steps))
 
         t0 = time.perf_counter()
         compiled, how = aot.chunk(fns, prog, learner, demos, log)
@@ -344,6 +345,15 @@ def _run_locked(prog, tracks, resume, max_iters, trackers, progress, log, plot, 
                     tr.mgr.close()
                 except Exception:  # noqa: BLE001  (a failed save was reported already)
                     pass
+
+
+def buffer_fill_note(episodes: int, horizon: int, steps: int) -> str:
+    """When a ring buffer of ``episodes`` slots fills in a run of ``steps`` env steps (per env,
+    one slot per ``horizon`` steps): after that every new episode replaces the oldest."""
+    fills = episodes * horizon
+    if fills >= steps:
+        return "never full in this run"
+    return f"full at {fills:,} of the run's {steps:,} env steps, then the oldest episodes go"
 
 
 def _resume_all(tracks: list[Track], learner, n_dev: int, log):

@@ -258,7 +258,12 @@ def test_cli_train_writes_run_dir_and_eval_restores_it(tmp_path, capsys):
     for col in ("env_steps", "updates", "coverage", "coverage_seed0", "critic_loss", "bc_loss",
                 "wall_time", "env_steps_per_s", "updates_per_s"):
         assert col in header
-    capsys.readouterr()
+    logged = capsys.readouterr().out
+    assert "8 episodes x 300 steps per seed, " in logged and "; never full in this run" in logged  # 8 x 300: the run
+    from gcil_jax.driver import buffer_fill_note
+
+    assert buffer_fill_note(8, 300, 2400) == "never full in this run"
+    assert buffer_fill_note(3333, 300, 2_400_000) == "full at 999,900 of the run's 2,400,000 env steps, then the oldest episodes go"
     assert main(["eval", str(out), "--checkpoint", "latest"]) == 0
     import json
 
