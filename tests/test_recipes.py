@@ -17,8 +17,8 @@ from gcil_jax.plots import plot_curve_from_run
 
 ROOT = Path(__file__).parents[1]
 
-# Every result row the README reports with `gcil-jax train --env E --algo A`: the committed run
-# directories that produced it.
+# Every result row the README reports with `gcil-jax train --env E --algo A [FLAGS]`: the committed
+# run directories that produced it (FLAGS: the row's command's own flags, e.g. a shorter budget).
 RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95"),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail"),
@@ -33,6 +33,7 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
     ("fetch_pick_and_place", "her", "results/fetch_pick_and_place_gp0/logs/her"),
     ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
+    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50", ("--total-steps", "300000")),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
@@ -41,10 +42,10 @@ def _settings(cfg: Config) -> dict:
     return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in RUN_ONLY}
 
 
-@pytest.mark.parametrize("env,algo,run_dir", RESULT_ROWS)
-def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir):
+@pytest.mark.parametrize("env,algo,run_dir,flags", [row if len(row) == 4 else (*row, ()) for row in RESULT_ROWS])
+def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
     logged = load_run_config(str(ROOT / run_dir))
-    cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo]))
+    cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo, *flags]))
     assert cfg.recipe == recipes.default_name(env)
     mine, theirs = _settings(cfg), _settings(logged)
     raw = json.loads((ROOT / run_dir / "config.json").read_text())
@@ -192,4 +193,7 @@ def test_paper_recipes_are_the_authors_launchers():
         assert abs(r(env, "goalgail").buffer_episodes * T - 5e6) < T
         assert r(env, "goalgail", "tuned").buffer_episodes == 0  # 1e6 transitions
     assert r("fetch_pick_and_place", "her", "tuned").sample_window == 50
+    # Stack Two: no window in the authors' launcher; the tuned goalGAIL samples the first 50 of 150 steps
+    assert [r("fetch_stack_two", a).sample_window for a in ("goalgail", "her")] == [0, 0]
+    assert [r("fetch_stack_two", a, "tuned").sample_window for a in ("goalgail", "gail", "her", "bc_her")] == [50, 0, 0, 0]
     assert r("fetch_pick_and_place", "bc_her", "tuned").bc_beta == 0.1
