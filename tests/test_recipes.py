@@ -33,7 +33,8 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
     ("fetch_pick_and_place", "her", "results/fetch_pick_and_place_gp0/logs/her"),
     ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
-    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50", ("--total-steps", "300000")),
+    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50",
+     ("--seeds", "3", "--total-steps", "300000")),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
