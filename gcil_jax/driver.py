@@ -361,20 +361,20 @@ def _resume_all(tracks: list[Track], learner, n_dev: int, log):
     intact one of each, or where they differ (a stop between their saves) the oldest of those."""
     # one run restores into the whole (padded) learner: the checkpoint's restore repeats the last
     # seed to fill the devices, as a fresh run does; a sweep's tracks restore their own rows
-    template = (lambda tr: learner) if len(tracks) == 1 else (lambda tr: tr.part(learner))  # noqa: E731
+    single = len(tracks) == 1
     parts, metas = [], []
     for tr in tracks:
-        part, meta, tr.rows = _resume(tr, template(tr), n_dev, log)
+        part, meta, tr.rows = _resume(tr, learner if single else tr.part(learner), n_dev, log)
         parts.append(part)
         metas.append(meta)
     step = min(m["step"] for m in metas)
     for i, tr in enumerate(tracks):
         if metas[i]["step"] != step:
             log(f"note: {tr.out} continues from step {step}, where the other runs of its program stand")
-            parts[i], metas[i], tr.rows = _resume(tr, template(tr), n_dev, log, step=step)
+            parts[i], metas[i], tr.rows = _resume(tr, tr.part(learner), n_dev, log, step=step)
     for tr, m in zip(tracks, metas):
         tr.saved = (m["iteration"], m["step"])
-    if len(tracks) == 1:
+    if single:
         return parts[0], metas[0]
     # a mid-iteration checkpoint's chunk infos: each track's holds its own rows', put side by side
     infos = [{k: np.concatenate([np.asarray(m["infos"][i][k]) for m in metas]) for k in metas[0]["infos"][i]}
