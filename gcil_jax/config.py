@@ -130,7 +130,7 @@ class Config:
     full_episodes: bool = opt(False, "replay", "keep all T steps of every agent episode and built-in demo instead of "
                               "ending it at its first success (the authors' Fetch runs)")
     sample_window: int = opt(0, "replay", "sample only the first W steps of every agent episode and demo (0: all; "
-                             "the authors' Fetch runs: 50)", lo=0)
+                             "the authors' Pick & Place GAIL and goalGAIL runs: 50; none on Stack Two)", lo=0)
     # ---------------------------------------------------------------- demos
     demos: str | None = opt(None, "demos", "demonstration .npz (gcil-jax demos); builtin = n-demos episodes of the "
                             "built-in scripted expert, generated on the fly", none="builtin")
