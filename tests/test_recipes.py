@@ -35,6 +35,7 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
     ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50",
      ("--seeds", "3", "--total-steps", "300000")),
+    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail", ("--recipe", "lean")),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
@@ -47,7 +48,8 @@ def _settings(cfg: Config) -> dict:
 def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
     logged = load_run_config(str(ROOT / run_dir))
     cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo, *flags]))
-    assert cfg.recipe == recipes.default_name(env)
+    named = flags[flags.index("--recipe") + 1] if "--recipe" in flags else None
+    assert cfg.recipe == (named or recipes.default_name(env))
     mine, theirs = _settings(cfg), _settings(logged)
     raw = json.loads((ROOT / run_dir / "config.json").read_text())
     # Runs logged before built-in demos were drawn per seed shared one set (seed 0 draws the same
