@@ -35,6 +35,10 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "gail", "results/fetch_pick_and_place_gp0/logs/gail"),
     ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50",
      ("--seeds", "3", "--total-steps", "300000")),
+    ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her", ("--total-steps", "300000")),
+    ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_s12", ("--total-steps", "300000")),
+    ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail", ("--total-steps", "300000")),
+    ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_s12", ("--total-steps", "300000")),
     ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail", ("--recipe", "lean")),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
