@@ -40,6 +40,7 @@ RESULT_ROWS = [
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail", ("--total-steps", "300000")),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_s12", ("--total-steps", "300000")),
     ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail", ("--recipe", "lean")),
+    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail_s12", ("--recipe", "lean")),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
