@@ -122,7 +122,8 @@ def parser() -> argparse.ArgumentParser:
     r = t.add_argument_group("recipe, config file and run directory")
     r.add_argument("--recipe", default=None, metavar="NAME",
                    help="the task's recipe: tuned (default: what learns best there), paper (the authors' settings), "
-                        "fast (the figures' and benchmarks' preset); see docs/configuration.md")
+                        "fast (the figures' and benchmarks' preset); Block Pusher also lean (fewer updates on smaller networks); "
+                        "see docs/configuration.md")
     r.add_argument("--config", default=None, metavar="FILE.toml", help="a full or partial config (as --print-config writes it)")
     r.add_argument("--print-config", action="store_true", help="print the resolved config as TOML and exit")
     r.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")

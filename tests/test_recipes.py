@@ -53,8 +53,7 @@ def _settings(cfg: Config) -> dict:
 def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
     logged = load_run_config(str(ROOT / run_dir))
     cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo, *flags]))
-    named = flags[flags.index("--recipe") + 1] if "--recipe" in flags else None
-    assert cfg.recipe == (named or recipes.default_name(env))
+    assert cfg.recipe == dict(zip(flags[::2], flags[1::2])).get("--recipe", recipes.default_name(env))
     mine, theirs = _settings(cfg), _settings(logged)
     raw = json.loads((ROOT / run_dir / "config.json").read_text())
     # Runs logged before built-in demos were drawn per seed shared one set (seed 0 draws the same
