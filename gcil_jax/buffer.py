@@ -118,17 +118,34 @@ def draw_indices(buf: EpisodeBuffer, key: jax.Array, batch_size: int, relabel_p:
     return ep, t, t + off, relabel
 
 
+def _gather(buf: EpisodeBuffer, ep, t, goal, relabel) -> Transition:
+    return Transition(obs=buf.obs[ep, t], action=buf.actions[ep, t], next_obs=buf.obs[ep, t + 1], ag=buf.ag[ep, t],
+                      next_ag=buf.ag[ep, t + 1], goal=goal, relabeled=relabel, t=t)
+
+
+def _goals(buf: EpisodeBuffer, ep, fut, relabel):
+    return jnp.where(relabel[:, None], buf.ag[ep, fut], buf.goal[ep])
+
+
 def sample(buf: EpisodeBuffer, key: jax.Array, batch_size: int, relabel_p: float | jax.Array) -> Transition:
     """Sample transitions uniformly over all stored transitions and relabel each goal with
     probability ``relabel_p`` to a future achieved goal of the same episode."""
     ep, t, fut, relabel = draw_indices(buf, key, batch_size, relabel_p)
-    return Transition(
-        obs=buf.obs[ep, t],
-        action=buf.actions[ep, t],
-        next_obs=buf.obs[ep, t + 1],
-        ag=buf.ag[ep, t],
-        next_ag=buf.ag[ep, t + 1],
-        goal=jnp.where(relabel[:, None], buf.ag[ep, fut], buf.goal[ep]),
-        relabeled=relabel,
-        t=t,
-    )
+    return _gather(buf, ep, t, _goals(buf, ep, fut, relabel), relabel)
+
+
+def sample_steps(buf: EpisodeBuffer, key: jax.Array, batch_size: int, relabel_p: float | jax.Array,
+                 n: int) -> tuple[Transition, jax.Array]:
+    """:func:`sample`'s draw (the same key gives the same first transitions and goals) with the
+    ``n - 1`` transitions that follow each in its episode, for n-step returns: fields ``(B, n, ...)``
+    under the sampled goal, and ``valid`` ``(B, n)``, false past the episode's last transition
+    (those rows repeat the last one)."""
+    ep, t, fut, relabel = draw_indices(buf, key, batch_size, relabel_p)
+    goal = _goals(buf, ep, fut, relabel)
+    length = buf.length[ep][:, None]
+    tk = t[:, None] + jnp.arange(n)
+    valid = tk < length
+    tk = jnp.minimum(tk, jnp.maximum(length - 1, 0))
+    steps = _gather(buf, ep[:, None], tk, jnp.broadcast_to(goal[:, None], (batch_size, n, goal.shape[-1])),
+                    jnp.broadcast_to(relabel[:, None], (batch_size, n)))
+    return steps, valid

@@ -114,6 +114,9 @@ class Config:
     polyak: float = opt(0.95, "learner", "target-network averaging weight, applied once per cycle", lo=0.0, hi=1.0)
     gamma: float | None = opt(None, "learner", "discount; auto = the task's (Four Rooms 1 - 1/T, Block Pusher 0.99, "
                               "Fetch 0.98)", lo=0.0, hi=1.0, lo_open=True, hi_open=True, none=AUTO)
+    n_step: int = opt(1, "learner", "n-step returns: the critic's target sums the rewards of the next n transitions "
+                      "of the sampled one's episode under its goal (stopping at a success or the episode's end) and "
+                      "bootstraps from the state after them; 1 = one-step TD (the authors')", lo=1)
     batch_size: int = opt(256, "learner", "agent transitions per update", lo=1)
     expert_batch_size: int = opt(96, "learner", "expert transitions per update (BC term, expert replay)", lo=1)
     random_eps: float = opt(0.3, "learner", "exploration: probability of a uniform random action", lo=0.0, hi=1.0)

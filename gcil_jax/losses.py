@@ -24,21 +24,36 @@ class Nets(NamedTuple):
 
 
 def td_target(target_actor, target_critic, nets: Nets, norm: Normalizer, batch: Transition,
-              reward: jax.Array, done: jax.Array, gamma: float, clip_lo: float, clip_hi: float):
-    """``clip(r + gamma (1 - done) Q'(s', pi'(s')), clip_lo, clip_hi)``: the bootstrap is cut
-    where the transition reaches the goal (termination at success)."""
+              reward: jax.Array, discount: jax.Array, clip_lo: float, clip_hi: float):
+    """``clip(r + discount Q'(s', pi'(s')), clip_lo, clip_hi)`` with ``s'`` = ``batch.next_obs``;
+    one step: ``discount = gamma (1 - done)``, the bootstrap cut where the transition reaches the
+    goal (termination at success); n steps: :func:`n_step_return`'s."""
     o2, g = norm(batch.next_obs, batch.goal, nets.norm_clip)
     q2 = nets.critic(target_critic, o2, g, nets.actor(target_actor, o2, g))
-    return jax.lax.stop_gradient(jnp.clip(reward + gamma * (1.0 - done) * q2, clip_lo, clip_hi))
+    return jax.lax.stop_gradient(jnp.clip(reward + discount * q2, clip_lo, clip_hi))
+
+
+def n_step_return(reward: jax.Array, done: jax.Array, valid: jax.Array, gamma):
+    """From ``(B, n)`` rewards, successes and valid flags of consecutive transitions under one goal:
+    ``R = sum_{k<m} gamma^k r_k`` over the ``m`` steps before the first success (included) or the
+    episode's end, the bootstrap discount ``gamma^m`` (0 when those steps end at a success) and
+    ``m - 1``, the index of the last counted step (whose next state is bootstrapped from)."""
+    done = done * valid
+    alive = jnp.cumprod(1.0 - done, axis=1)  # no success up to and including step k
+    live = valid * jnp.concatenate([jnp.ones_like(alive[:, :1]), alive[:, :-1]], axis=1)
+    k = jnp.arange(reward.shape[1], dtype=jnp.float32)
+    ret = jnp.sum(live * gamma ** k * reward, axis=1)
+    m = jnp.sum(live, axis=1)
+    ended = jnp.sum(live * done, axis=1) > 0
+    return ret, jnp.where(ended, 0.0, gamma ** m), jnp.maximum(m - 1, 0).astype(jnp.int32)
 
 
 def critic_loss(critic_params, target_actor, target_critic, nets: Nets, norm: Normalizer,
-                batch: Transition, reward: jax.Array, done: jax.Array, gamma: float,
-                clip_lo: float, clip_hi: float):
+                batch: Transition, reward: jax.Array, discount: jax.Array, clip_lo: float, clip_hi: float):
     """Mean squared TD error against :func:`td_target`."""
     o, g = norm(batch.obs, batch.goal, nets.norm_clip)
     q = nets.critic(critic_params, o, g, batch.action)
-    y = td_target(target_actor, target_critic, nets, norm, batch, reward, done, gamma, clip_lo, clip_hi)
+    y = td_target(target_actor, target_critic, nets, norm, batch, reward, discount, clip_lo, clip_hi)
     loss = jnp.mean((q - y) ** 2)
     return loss, {"critic_loss": loss, "q_mean": jnp.mean(q)}
 

@@ -53,7 +53,7 @@ class TrainFns(NamedTuple):
     policy: Callable  # (learner, obs, goal) -> action (deterministic)
     disc_logit: Callable  # (learner, obs, action, next_obs, goal) -> D logit
     reward: Callable  # (learner, batch) -> (reward, done)
-    target: Callable  # (learner, batch) -> the critic's clipped TD target
+    target: Callable  # (learner, batch) -> the critic's clipped one-step TD target of batch
     demo_q: Callable  # (learner) -> the critic at the demos' transitions (dict)
     update_one: Callable  # unjitted update
     disc_update_one: Callable  # unjitted discriminator update
@@ -122,8 +122,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None"
 
     def target(learner, batch):
         r, done = reward.fn(learner, batch)
-        return td_target(learner.target_actor, learner.target_critic, m.nets, learner.norm, batch, r, done, gamma,
-                         reward.lo, reward.hi)
+        return td_target(learner.target_actor, learner.target_critic, m.nets, learner.norm, batch, r,
+                         gamma * (1.0 - done), reward.lo, reward.hi)
 
     on_seeds = lambda f: jax.jit(lambda L: seeds.real(seeds.split(f)(L)))  # noqa: E731
     return TrainFns(

@@ -10,7 +10,7 @@ import optax
 from gcil_jax import buffer as rb
 from gcil_jax.config import Config
 from gcil_jax.learner import Learner, Model, annealed
-from gcil_jax.losses import actor_loss, critic_loss, disc_loss
+from gcil_jax.losses import actor_loss, critic_loss, disc_loss, n_step_return
 from gcil_jax.networks import disc_features
 from gcil_jax.rewards import Reward
 
@@ -29,25 +29,45 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
     expert_p = cfg.expert_relabel_p if cfg.expert_relabel else 0.0
     agent_p = cfg.relabel_p if cfg.method.agent_hindsight else 0.0
     disc_agent_p = agent_p if cfg.disc_relabel_p is None else cfg.disc_relabel_p
-    expert_replay, use_env = cfg.expert_replay_on, cfg.uses_env
+    expert_replay, use_env, n_step = cfg.expert_replay_on, cfg.uses_env, cfg.n_step
+    cat = lambda x, y: jax.tree.map(lambda a, b: jnp.concatenate([a, b]), x, y)  # noqa: E731
+
+    def draw(buf, key, size, p):
+        """A batch of transitions and, for n-step returns, the steps that follow each."""
+        if n_step == 1:
+            return rb.sample(buf, key, size, p), None
+        steps, valid = rb.sample_steps(buf, key, size, p, n_step)
+        return jax.tree.map(lambda x: x[:, 0], steps), (steps, valid)
+
+    def targets(learner, batch, following):
+        """(reward, bootstrap discount, the batch with the bootstrap state as next_obs, first rewards)."""
+        if following is None:
+            r, done = reward.fn(learner, batch)
+            return r, gamma * (1.0 - done), batch, r
+        steps, valid = following
+        r, done = reward.fn(learner, steps)
+        ret, discount, last = n_step_return(r, done, valid, gamma)
+        boot = jnp.take_along_axis(steps.next_obs, last[:, None, None], axis=1)[:, 0]
+        return ret, discount, batch._replace(next_obs=boot), r[:, 0]
 
     def update(learner: Learner, key):
         ka, ke = jax.random.split(key)
         info = {}
-        batch = rb.sample(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else None
-        expert = rb.sample(learner.expert, ke, cfg.expert_batch_size, expert_p) if cfg.uses_bc or expert_replay else None
+        batch, following = draw(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else (None, None)
+        expert, e_following = (draw(learner.expert, ke, cfg.expert_batch_size, expert_p)
+                               if cfg.uses_bc or expert_replay else (None, None))
         if expert_replay:  # Algorithm 1: Q is fitted (and pi improved) on agent + expert rows
-            batch = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), batch, expert)
+            batch, following = cat(batch, expert), None if following is None else cat(following, e_following)
         beta = annealed(cfg.bc_beta, cfg.bc_anneal, learner.rollouts, cfg.bc_anneal_every)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
-            r, done = reward.fn(learner, batch)
+            r, discount, fit_batch, r1 = targets(learner, batch, following)
             (_, cinfo), grads = jax.value_and_grad(critic_loss, has_aux=True)(
                 critic, learner.target_actor, learner.target_critic, nets, learner.norm,
-                batch, r, done, gamma, reward.lo, reward.hi)
+                fit_batch, r, discount, reward.lo, reward.hi)
             upd, critic_opt = m.critic_tx.update(grads, critic_opt, critic)
             critic = optax.apply_updates(critic, upd)
-            info.update(cinfo, reward_mean=jnp.mean(r))
+            info.update(cinfo, reward_mean=jnp.mean(r1))
         if cfg.uses_bc and not cfg.method.bc_annealed:
             beta = jnp.ones(())
         (_, ainfo), grads = jax.value_and_grad(actor_loss, has_aux=True)(

@@ -27,8 +27,8 @@ def test_td_error_falls_on_a_fixed_batch(env):
     tx = optax.adam(1e-3)
 
     def loss(p):
-        return critic_loss(p, L.target_actor, L.target_critic, fns.nets, L.norm, batch, reward, reward,
-                           env.gamma, 0.0, 1.0)[0]
+        return critic_loss(p, L.target_actor, L.target_critic, fns.nets, L.norm, batch, reward,
+                           env.gamma * (1.0 - reward), 0.0, 1.0)[0]
 
     @jax.jit
     def step(p, s):

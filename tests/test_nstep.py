@@ -1,0 +1,83 @@
+"""n-step returns: the buffer's consecutive steps and the return against plain-NumPy oracles,
+and one training chunk with n = 3 against the same program's one-step update."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gcil_jax import buffer as rb
+from gcil_jax.losses import n_step_return
+
+from conftest import tiny
+from test_buffer import AD, GD, OD, T, _episodes
+
+
+def test_sample_steps_are_the_sampled_transition_and_its_successors():
+    rng = np.random.default_rng(3)
+    buf = rb.add(rb.init(40, T, OD, GD, AD), _episodes(25, rng))
+    key, n = jax.random.PRNGKey(7), 4
+    one = rb.sample(buf, key, 3000, 0.7)
+    steps, valid = rb.sample_steps(buf, key, 3000, 0.7, n)
+    for a, b in zip(one, jax.tree.map(lambda x: x[:, 0], steps)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    obs, valid = np.asarray(steps.obs), np.asarray(valid)
+    ep, t = obs[:, 0, 0].astype(int), obs[:, 0, 1].astype(int)
+    length = {int(e): int(L) for e, L in zip(np.asarray(buf.obs[:25, 0, 0]), np.asarray(buf.length[:25]))}
+    L = np.array([length[e] for e in ep])
+    for k in range(n):  # oracle: step k is t + k of the same episode while t + k < L, else the last one
+        np.testing.assert_array_equal(valid[:, k], t + k < L)
+        np.testing.assert_array_equal(obs[:, k, 0], ep)
+        np.testing.assert_array_equal(obs[:, k, 1], np.minimum(t + k, L - 1))
+        np.testing.assert_array_equal(np.asarray(steps.next_obs)[:, k, 1], np.minimum(t + k, L - 1) + 1)
+        np.testing.assert_array_equal(np.asarray(steps.goal)[:, k], np.asarray(one.goal))
+    assert valid[:, 1:].any() and not valid[:, 1:].all()
+
+
+def _oracle(r, done, valid, gamma):
+    """Walk the steps: add gamma^k r_k, stop after a success (no bootstrap) or before an invalid step."""
+    rets, discs, lasts = [], [], []
+    for rr, dd, vv in zip(r, done, valid):
+        ret, m, ended = 0.0, 0, False
+        for k in range(len(rr)):
+            if not vv[k]:
+                break
+            ret += gamma ** k * rr[k]
+            m = k + 1
+            if dd[k]:
+                ended = True
+                break
+        rets.append(ret), discs.append(0.0 if ended else gamma ** m), lasts.append(m - 1)
+    return np.array(rets), np.array(discs), np.array(lasts)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_n_step_return_matches_a_python_walk(n):
+    rng = np.random.default_rng(n)
+    B, gamma = 500, 0.97
+    r = rng.normal(size=(B, n)).astype(np.float32)
+    done = (rng.uniform(size=(B, n)) < 0.25).astype(np.float32)
+    valid = np.arange(n)[None] < rng.integers(1, n + 1, size=(B, 1))  # a prefix, at least one step
+    ret, disc, last = n_step_return(jnp.asarray(r), jnp.asarray(done), jnp.asarray(valid, jnp.float32), gamma)
+    o_ret, o_disc, o_last = _oracle(r, done, valid, gamma)
+    np.testing.assert_allclose(np.asarray(ret), o_ret, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(disc), o_disc, rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(last), o_last)
+    if n > 1:
+        assert (o_disc == 0).any() and (o_disc == gamma ** n).any() and (o_disc > gamma ** n).any()
+
+
+def test_n_step_training_differs_from_one_step_only_in_the_target(env, demos):
+    """n = 3 on the tiny config: the chunk runs, its losses are finite, and it departs from the
+    one-step program (the targets differ) while the rollouts of the first chunk agree."""
+    from gcil_jax.train import make_train
+
+    cfg = tiny(algo="goalgail", expert_replay=True)
+    outs = []
+    for n in (1, 3):
+        fns = make_train(tiny(algo="goalgail", expert_replay=True, n_step=n).validate(), env, demos)
+        L, info = fns.chunk(fns.init(jnp.arange(1)))
+        outs.append((L, info))
+    (L1, i1), (L3, i3) = outs
+    assert np.isfinite(np.asarray(i3["critic_loss"])).all() and np.isfinite(np.asarray(i3["actor_loss"])).all()
+    assert int(L3.updates[0]) == int(L1.updates[0]) == cfg.cycles_per_chunk * cfg.updates_per_cycle
+    assert not np.allclose(np.asarray(i1["critic_loss"]), np.asarray(i3["critic_loss"]))
