@@ -250,6 +250,9 @@ def parser() -> argparse.ArgumentParser:
                         "the authors' budget at the measured update rate")
     b.add_argument("--budget-s", type=float, default=3600.0,
                    help="with --time-to: stop after this many seconds from the command (default 3600)")
+    b.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="with --time-to: the first seed (seeds N, N+1, ...; default 0), so that each seed can be "
+                        "timed as its own one-seed command")
     b.add_argument("--n-envs", default="1,64,512", help="with --env-steps: parallel envs (default 1,64,512)")
 
     x = sub.add_parser("experiment", help="reproduce one of the paper's figures (or all; report: docs/figures.md)",
@@ -653,8 +656,10 @@ def _time_to(a, env: str) -> int:
         raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
     if a.algo is not None and (a.algo not in ALGOS):
         raise ValueError(f"--algo {a.algo!r}: --time-to takes one of {', '.join(ALGOS)}")
+    if not 0 <= a.seed < 2**30:
+        raise ValueError(f"--seed {a.seed}: give a seed in [0, 2^30)")
     timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START,
-                command=_command_line(a))
+                command=_command_line(a), seed=a.seed)
     return 0
 
 

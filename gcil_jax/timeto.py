@@ -104,9 +104,14 @@ def run(cfg: Config, target: float, budget_s: float, t_cmd: float, out: str | No
                      | {f"coverage_seed{s}": r[f"coverage_seed{s}"] for s in seeds} for r in rows_seen]}
 
 
+def _seeds_text(res: dict) -> str:
+    ids = list(res["per_seed"])
+    return f"seed {ids[0]}" if len(ids) == 1 else f"{len(ids)} vmapped seeds ({ids[0]}-{ids[-1]})"
+
+
 def markdown(res: dict) -> str:
     lines = [f"time to coverage {res['target']}: {res['env']} {res['algo']} (recipe {res['recipe']}), "
-             f"{res['seeds']} vmapped seeds, {res['reached']} reached within {res['budget_s']:.0f} s",
+             f"{_seeds_text(res)}, {res['reached']} reached within {res['budget_s']:.0f} s",
              "", "| seed | seconds from the command | env steps | updates | coverage |", "|---|---|---|---|---|"]
     for s, v in res["per_seed"].items():
         lines.append(f"| {s} | {v['seconds']} | {v['env_steps']:,} | {v['updates']:,} | {v['coverage']} |" if v
@@ -121,20 +126,20 @@ def markdown(res: dict) -> str:
     return "\n".join(lines)
 
 
-def config_for(env: str, recipe: str | None, algo: str | None, seeds: int, devices: int) -> Config:
+def config_for(env: str, recipe: str | None, algo: str | None, seeds: int, devices: int, seed: int = 0) -> Config:
     from gcil_jax.recipes import resolve
 
-    layer = {"seeds": seeds, "devices": devices}
+    layer = {"seeds": seeds, "devices": devices, "seed": seed}
     if algo:
         layer["algo"] = algo
     return resolve(env, recipe, (layer,))
 
 
 def main(env: str, target: float, seeds: int, recipe: str | None, algo: str | None, budget_s: float,
-         devices: int, out: str | None, t_cmd: float, command: str = "") -> dict:
+         devices: int, out: str | None, t_cmd: float, command: str = "", seed: int = 0) -> dict:
     from gcil_jax.bench import machine, write
 
-    cfg = config_for(env, recipe, algo, seeds, devices)
+    cfg = config_for(env, recipe, algo, seeds, devices, seed)
     res = run(cfg, target, budget_s, t_cmd)
     res.update(machine=machine(), command=command)
     text = (f"`{command}`\n\n" if command else "") + f"machine: {res['machine']}\n\n" + markdown(res)

@@ -1,5 +1,6 @@
 """``gcil-jax bench --time-to``: per-seed time to a coverage level, and the authors' budget to
 it read from their logs (REFERENCE.md's table is the oracle)."""
+import dataclasses
 import time
 
 import pytest
@@ -34,7 +35,17 @@ def test_time_to_stops_when_every_seed_is_there_or_the_budget_is_spent():
             assert hit["env_steps"] == first["env_steps"] and 0 < hit["seconds"] <= time.time() - t0
     res = timeto.run(cfg, 1.0, 1e-3, time.time(), log=lambda s: None)  # out of time after the first evaluation
     assert res["status"] == "stopped" and len(res["rows"]) == 1 and res["reached"] == "0/2" and res["median_s"] is None
-    assert "not reached" in timeto.markdown(res)
+    assert "not reached" in timeto.markdown(res) and "2 vmapped seeds (0-1)" in timeto.markdown(res)
+
+
+def test_time_to_starts_at_the_given_seed():
+    """--seed S: one seed's own command (seed S, its own demos), the recipe otherwise unchanged."""
+    a, b = timeto.config_for("four_rooms", None, None, 1, 1, seed=3), timeto.config_for("four_rooms", None, None, 1, 1)
+    assert (a.seed, b.seed) == (3, 0) and dataclasses.replace(a, seed=0) == b
+    res = {"per_seed": {"3": None}, "target": 0.8, "env": "four_rooms", "algo": "goalgail", "recipe": "tuned",
+           "reached": "0/1", "budget_s": 10.0,
+           "authors": {"env_steps": None, "source": "no record"}}
+    assert "seed 3, 0/1 reached" in timeto.markdown(res)
 
 
 @pytest.mark.parametrize("argv,msg", [
@@ -43,6 +54,7 @@ def test_time_to_stops_when_every_seed_is_there_or_the_budget_is_spent():
     (["bench", "--time-to", "0.5", "--algo", "her,bc"], "takes one of"),
     (["bench", "--time-to", "0.5", "--budget-s", "0"], "positive number of seconds"),
     (["bench", "--time-to", "0.5", "--env", "four_rooms,block_pusher"], "one --env"),
+    (["bench", "--time-to", "0.5", "--seed", "-1"], "give a seed in"),
 ])
 def test_bad_time_to_flags_are_one_line(argv, msg, capsys):
     assert main(argv) == 1
