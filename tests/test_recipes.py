@@ -21,12 +21,12 @@ ROOT = Path(__file__).parents[1]
 # run directories that produced it (FLAGS: the row's command's own flags, e.g. a shorter budget).
 RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95"),
-    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail"),
-    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12"),
-    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail"),
-    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail_s12"),
-    ("block_pusher", "her", "results/block_pusher_authors/logs/her"),
-    ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12"),
+    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
+    ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12", ("--recipe", "tuned")),
+    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail", ("--recipe", "tuned")),
+    ("block_pusher", "gail", "results/block_pusher_authors/logs/gail_s12", ("--recipe", "tuned")),
+    ("block_pusher", "her", "results/block_pusher_authors/logs/her", ("--recipe", "tuned")),
+    ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12", ("--recipe", "tuned")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
@@ -39,8 +39,9 @@ RESULT_ROWS = [
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_s12", ("--total-steps", "300000")),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail", ("--total-steps", "300000")),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_s12", ("--total-steps", "300000")),
-    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail", ("--recipe", "lean")),
-    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail_s12", ("--recipe", "lean")),
+    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail", ("--recipe", "lean", "--n-step", "1")),
+    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail_s12", ("--recipe", "lean", "--n-step", "1")),
+    ("block_pusher", "goalgail", "results/block_pusher_lean/logs/goalgail_n3_s1"),
 ]
 RUN_ONLY = ("seed", "seeds", "devices", "recipe", "recipe_version")  # not settings of the result
 
@@ -82,7 +83,8 @@ def test_layers_flags_over_config_file_over_recipe(tmp_path):
     f.write_text('[learner]\nactor_lr = 0.0005\nhidden = [48, 48]\n[method]\ndelta = 0.2\n')
     cfg = _train_config(parser().parse_args(["train", "--env", "block_pusher", "--config", str(f), "--delta", "0.4"]))
     assert cfg.actor_lr == 5e-4 and cfg.delta == 0.4 and cfg.hidden == (48, 48)
-    assert cfg.disc_hidden == (256, 256) and cfg.total_steps == 650_000 and cfg.recipe == "tuned"  # from the recipe
+    assert cfg.disc_hidden == (128, 128) and cfg.total_steps == 700_000 and cfg.recipe == "lean"  # from the recipe
+    assert cfg.n_step == 3 and cfg.n_envs == 2
     # a file may name its recipe; --recipe wins over it; --hidden sizes D alike unless --disc-hidden is given
     named = tmp_path / "named.toml"
     named.write_text('recipe = "paper"\n')
