@@ -57,6 +57,7 @@ class TrainFns(NamedTuple):
     demo_q: Callable  # (learner) -> the critic at the demos' transitions (dict)
     update_one: Callable  # unjitted update
     disc_update_one: Callable  # unjitted discriminator update
+    critic_batch: Callable  # unjitted (learner, key) -> what one update's critic is fitted on (updates.Updates)
     nets: Nets
 
 
@@ -134,7 +135,8 @@ def make_train(cfg: Config, env: GoalEnv, demos: "rb.Episodes | Callable | None"
         disc_logit=jax.jit(lambda L, o, a, o2, g: m.disc_apply(L.disc, disc_features(cfg.disc_input, o, a, o2, g))),
         reward=jax.jit(reward.fn),
         target=jax.jit(target), demo_q=jax.jit(ev.demo_q),
-        update_one=up.update, disc_update_one=up.disc_update, nets=m.nets)
+        update_one=up.update, disc_update_one=up.disc_update, critic_batch=up.critic_batch,
+        nets=m.nets)
 
 
 def _scan_chunk(cycle: Callable, learner: Learner, n: int):

@@ -19,6 +19,7 @@ class Updates(NamedTuple):
     update: Callable  # (learner, key) -> (learner, info): one actor(-critic) step
     disc_update: Callable  # (learner, key) -> (learner, info): one discriminator step
     polyak: Callable  # learner -> learner with averaged target networks
+    critic_batch: Callable  # (learner, key) -> (batch, following steps or None, reward, discount, fitted batch)
 
 
 def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: bool | None = None) -> Updates:
@@ -50,14 +51,24 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
         boot = jnp.take_along_axis(steps.next_obs, last[:, None, None], axis=1)[:, 0]
         return ret, discount, batch._replace(next_obs=boot), r[:, 0]
 
-    def update(learner: Learner, key):
+    def batches(learner: Learner, key):
         ka, ke = jax.random.split(key)
-        info = {}
         batch, following = draw(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else (None, None)
         expert, e_following = (draw(learner.expert, ke, cfg.expert_batch_size, expert_p)
                                if cfg.uses_bc or expert_replay else (None, None))
         if expert_replay:  # Algorithm 1: Q is fitted (and pi improved) on agent + expert rows
             batch, following = cat(batch, expert), None if following is None else cat(following, e_following)
+        return batch, following, expert
+
+    def critic_batch(learner: Learner, key):
+        """What one update's critic is fitted on (for tests and probes)."""
+        batch, following, _ = batches(learner, key)
+        r, discount, fit_batch, _ = targets(learner, batch, following)
+        return batch, following, r, discount, fit_batch
+
+    def update(learner: Learner, key):
+        info = {}
+        batch, following, expert = batches(learner, key)
         beta = annealed(cfg.bc_beta, cfg.bc_anneal, learner.rollouts, cfg.bc_anneal_every)
         critic, critic_opt = learner.critic, learner.critic_opt
         if use_env:
@@ -98,4 +109,4 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
         return learner.replace(target_actor=mix(learner.target_actor, learner.actor),
                                target_critic=mix(learner.target_critic, learner.critic))
 
-    return Updates(update, disc_update, polyak)
+    return Updates(update, disc_update, polyak, critic_batch)

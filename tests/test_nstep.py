@@ -66,18 +66,38 @@ def test_n_step_return_matches_a_python_walk(n):
         assert (o_disc == 0).any() and (o_disc == gamma ** n).any() and (o_disc > gamma ** n).any()
 
 
-def test_n_step_training_differs_from_one_step_only_in_the_target(env, demos):
-    """n = 3 on the tiny config: the chunk runs, its losses are finite, and it departs from the
-    one-step program (the targets differ) while the rollouts of the first chunk agree."""
+def test_n_step_training_fits_the_walked_return_and_bootstraps_after_it(env, demos):
+    """n = 3 on the tiny config with expert replay: the chunk runs against the one-step program
+    (losses finite, different), and one update's critic batch is, row by row, the Python walk's
+    return and discount over the rewards of its steps, bootstrapped from the next state of the
+    last counted step, under the first step's state, action and goal."""
     from gcil_jax.train import make_train
 
-    cfg = tiny(algo="goalgail", expert_replay=True)
-    outs = []
+    cfg = tiny(algo="goalgail", expert_replay=True, n_step=3).validate()
+    runs = {}
     for n in (1, 3):
         fns = make_train(tiny(algo="goalgail", expert_replay=True, n_step=n).validate(), env, demos)
-        L, info = fns.chunk(fns.init(jnp.arange(1)))
-        outs.append((L, info))
-    (L1, i1), (L3, i3) = outs
+        runs[n] = (fns, *fns.chunk(fns.init(jnp.arange(1))))
+    (_, L1, i1), (fns, L3, i3) = runs[1], runs[3]
     assert np.isfinite(np.asarray(i3["critic_loss"])).all() and np.isfinite(np.asarray(i3["actor_loss"])).all()
     assert int(L3.updates[0]) == int(L1.updates[0]) == cfg.cycles_per_chunk * cfg.updates_per_cycle
     assert not np.allclose(np.asarray(i1["critic_loss"]), np.asarray(i3["critic_loss"]))
+
+    one = jax.tree.map(lambda x: x[0], L3)
+    batch, (steps, valid), ret, disc, fit = jax.jit(fns.critic_batch)(one, jax.random.PRNGKey(4))
+    B = cfg.batch_size + cfg.expert_batch_size
+    assert batch.obs.shape[0] == B and steps.obs.shape[:2] == (B, 3)
+    per_step = [fns.reward(one, jax.tree.map(lambda x: x[:, k], steps)) for k in range(3)]
+    r = np.stack([np.asarray(p[0]) for p in per_step], 1)
+    done = np.stack([np.asarray(p[1]) for p in per_step], 1)
+    valid = np.asarray(valid)
+    o_ret, o_disc, o_last = _oracle(r, done, valid, float(env.gamma))
+    np.testing.assert_allclose(np.asarray(ret), o_ret, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(disc), o_disc, rtol=1e-5)
+    nxt = np.asarray(steps.next_obs)
+    np.testing.assert_array_equal(np.asarray(fit.next_obs), nxt[np.arange(B), o_last])
+    for f in ("obs", "action", "goal"):
+        np.testing.assert_array_equal(np.asarray(getattr(fit, f)), np.asarray(getattr(steps, f))[:, 0])
+    both = valid[:, 1:]  # consecutive steps: step k + 1 starts where step k ended
+    np.testing.assert_array_equal(np.asarray(steps.obs)[:, 1:][both], nxt[:, :-1][both])
+    assert (o_disc == 0).any() and (o_last > 0).any()  # successes and multi-step rows both occur
