@@ -121,9 +121,9 @@ def parser() -> argparse.ArgumentParser:
         "continue with --resume DIR."))
     r = t.add_argument_group("recipe, config file and run directory")
     r.add_argument("--recipe", default=None, metavar="NAME",
-                   help="the task's recipe: tuned (default: what learns best there), paper (the authors' settings), "
-                        "fast (the figures' and benchmarks' preset); Block Pusher also lean (fewer updates on smaller networks); "
-                        "see docs/configuration.md")
+                   help="the task's recipe: the default is what learns best there (tuned; on Block Pusher lean: half "
+                        "an update per env step, 2x128 networks, 3-step returns, beside tuned), paper (the authors' "
+                        "settings), fast (the figures' and benchmarks' preset); see docs/configuration.md")
     r.add_argument("--config", default=None, metavar="FILE.toml", help="a full or partial config (as --print-config writes it)")
     r.add_argument("--print-config", action="store_true", help="print the resolved config as TOML and exit")
     r.add_argument("--out", default=None, metavar="DIR", help="run directory (default runs/ENV_ALGO_TIME)")
@@ -656,8 +656,6 @@ def _time_to(a, env: str) -> int:
         raise ValueError(f"--seeds {a.seeds!r}: --time-to trains one run, give one seed count")
     if a.algo is not None and (a.algo not in ALGOS):
         raise ValueError(f"--algo {a.algo!r}: --time-to takes one of {', '.join(ALGOS)}")
-    if not 0 <= a.seed < 2**30:
-        raise ValueError(f"--seed {a.seed}: give a seed in [0, 2^30)")
     timeto.main(env, a.time_to, seeds[0], a.recipe, a.algo, a.budget_s, a.devices, a.out, T_START,
                 command=_command_line(a), seed=a.seed)
     return 0

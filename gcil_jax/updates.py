@@ -33,9 +33,9 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
     expert_replay, use_env, n_step = cfg.expert_replay_on, cfg.uses_env, cfg.n_step
     cat = lambda x, y: jax.tree.map(lambda a, b: jnp.concatenate([a, b]), x, y)  # noqa: E731
 
-    def draw(buf, key, size, p):
-        """A batch of transitions and, for n-step returns, the steps that follow each."""
-        if n_step == 1:
+    def draw(buf, key, size, p, steps=True):
+        """A batch of transitions and, for n-step returns (``steps``), the steps that follow each."""
+        if n_step == 1 or not steps:
             return rb.sample(buf, key, size, p), None
         steps, valid = rb.sample_steps(buf, key, size, p, n_step)
         return jax.tree.map(lambda x: x[:, 0], steps), (steps, valid)
@@ -54,8 +54,8 @@ def make_updates(cfg: Config, m: Model, reward: Reward, gamma: float, gp_on: boo
     def batches(learner: Learner, key):
         ka, ke = jax.random.split(key)
         batch, following = draw(learner.buffer, ka, cfg.batch_size, agent_p) if use_env else (None, None)
-        expert, e_following = (draw(learner.expert, ke, cfg.expert_batch_size, expert_p)
-                               if cfg.uses_bc or expert_replay else (None, None))
+        expert, e_following = (draw(learner.expert, ke, cfg.expert_batch_size, expert_p, steps=expert_replay)
+                               if cfg.uses_bc or expert_replay else (None, None))  # BC alone reads the first step
         if expert_replay:  # Algorithm 1: Q is fitted (and pi improved) on agent + expert rows
             batch, following = cat(batch, expert), None if following is None else cat(following, e_following)
         return batch, following, expert

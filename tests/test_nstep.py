@@ -101,3 +101,17 @@ def test_n_step_training_fits_the_walked_return_and_bootstraps_after_it(env, dem
     both = valid[:, 1:]  # consecutive steps: step k + 1 starts where step k ended
     np.testing.assert_array_equal(np.asarray(steps.obs)[:, 1:][both], nxt[:, :-1][both])
     assert (o_disc == 0).any() and (o_last > 0).any()  # successes and multi-step rows both occur
+
+
+def test_n_step_bc_her_without_expert_replay_traces(env, demos):
+    """BC+HER with n = 3 and no expert replay: the agent batch carries its steps, the BC batch only
+    the first (traced abstractly: nothing is compiled)."""
+    from gcil_jax.train import make_train
+
+    fns = make_train(tiny(algo="bc_her", expert_replay=False, n_step=3).validate(), env, demos)
+    one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), jax.eval_shape(fns.init, jnp.arange(1)))
+    batch, (steps, valid), ret, disc, fit = jax.eval_shape(fns.critic_batch, one, jax.random.PRNGKey(0))
+    B = tiny().batch_size
+    assert batch.obs.shape[0] == B and steps.obs.shape[:2] == valid.shape == (B, 3) and ret.shape == disc.shape == (B,)
+    _, info = jax.eval_shape(fns.update_one, one, jax.random.PRNGKey(1))
+    assert "bc_loss" in info and info["critic_loss"].shape == ()

@@ -54,7 +54,7 @@ def test_time_to_starts_at_the_given_seed():
     (["bench", "--time-to", "0.5", "--algo", "her,bc"], "takes one of"),
     (["bench", "--time-to", "0.5", "--budget-s", "0"], "positive number of seconds"),
     (["bench", "--time-to", "0.5", "--env", "four_rooms,block_pusher"], "one --env"),
-    (["bench", "--time-to", "0.5", "--seed", "-1"], "give a seed in"),
+    (["bench", "--time-to", "0.5", "--seed", "-1"], "seed must be in [0,"),  # the config's own range check
 ])
 def test_bad_time_to_flags_are_one_line(argv, msg, capsys):
     assert main(argv) == 1
