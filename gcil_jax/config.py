@@ -127,6 +127,9 @@ class Config:
                          "each episode and its goal; desired = each episode's desired goal (the authors' gail and "
                          "goalgail); auto = desired for methods with a discriminator, achieved otherwise",
                          choices=("achieved", "desired", "auto"))
+    goal_input: str = opt("absolute", "learner", "what actor and critic see of the goal: absolute = the normalised "
+                          "goal (the authors'); relative = also the goal minus the achieved goal, in the goal "
+                          "normaliser's scale", choices=("absolute", "relative"))
     # ---------------------------------------------------------------- replay
     buffer_episodes: int = opt(0, "replay", "replay capacity in episodes per seed; 0 = 1e6 transitions' worth", lo=0)
     relabel_p: float = opt(0.8, "replay", "hindsight 'future' relabel probability of agent samples", lo=0.0, hi=1.0)

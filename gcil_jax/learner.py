@@ -5,6 +5,7 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
 
@@ -33,6 +34,31 @@ class Learner:
     env_steps: jax.Array
     updates: jax.Array
     rollouts: jax.Array
+
+
+def achieved_index(env: GoalEnv) -> tuple[int, ...]:
+    """The observation indices ``env.achieved_goal`` reads (every task's achieved goal is a
+    selection of observation entries); a ValueError where it is not one."""
+    od = env.obs_dim
+    x = np.random.default_rng(0).normal(size=(3, od)).astype(np.float32)
+    with jax.ensure_compile_time_eval():  # concrete values, also where called under a trace
+        idx = np.asarray(env.achieved_goal(jnp.arange(od, dtype=jnp.float32)))
+        ag = np.asarray(env.achieved_goal(jnp.asarray(x)))
+    if idx.shape != (env.goal_dim,) or np.any(idx != np.round(idx)) or not np.allclose(ag, x[:, idx.astype(int)]):
+        raise ValueError(f"{type(env).__name__}'s achieved goal is not a selection of observation entries: "
+                         "--goal-input relative needs one")
+    return tuple(int(i) for i in idx)
+
+
+def make_normalizer(cfg: Config, env: GoalEnv) -> Normalizer:
+    """A fresh normaliser for ``cfg``'s goal input (see :class:`Normalizer`)."""
+    rel = achieved_index(env) if cfg.goal_input == "relative" else ()
+    return Normalizer.create(env.obs_dim, env.goal_dim, rel)
+
+
+def goal_width(cfg: Config, env: GoalEnv) -> int:
+    """The width of the normalised goal actor and critic take."""
+    return env.goal_dim * (2 if cfg.goal_input == "relative" else 1)
 
 
 # ---------------------------------------------------------------- budget
@@ -124,17 +150,18 @@ def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callabl
         key = jax.random.PRNGKey(seed)
         key, ka, kc = jax.random.split(key, 3)
         o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
+        gn = jnp.zeros((1, goal_width(cfg, env)))  # the normalised goal actor and critic see
         key, kd = jax.random.split(key)
-        actor = m.actor.init(ka, o, g)["params"]
-        critic = m.critic.init(kc, o, g, a)["params"]
+        actor = m.actor.init(ka, o, gn)["params"]
+        critic = m.critic.init(kc, o, gn, a)["params"]
         disc = m.disc.init(kd, disc_features(cfg.disc_input, o, a, o, g))["params"]
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # noqa: E731  (own buffers: donation-safe)
         ex = demos(seed, h) if callable(demos) else demos
         expert = rb.from_episodes(ex) if ex is not None else rb.init(1, T, od, gd, ad)
-        norm = Normalizer.create(od, gd)
+        norm = make_normalizer(cfg, env)
         if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations
             valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]
-            norm = Normalizer(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))
+            norm = norm.replace(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))
         return Learner(
             actor=actor, critic=critic, target_actor=copy(actor), target_critic=copy(critic),
             actor_opt=m.actor_tx.init(actor), critic_opt=m.critic_tx.init(critic),

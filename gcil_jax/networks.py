@@ -109,12 +109,21 @@ class RunningStats:
 
 @struct.dataclass
 class Normalizer:
+    """Running statistics of observations and goals.  With ``rel`` (the indices of the achieved
+    goal in an observation, ``--goal-input relative``) the normalised goal also carries the goal
+    minus the achieved goal, divided by the goal's running std: ``2 * goal_dim`` features."""
+
     obs: RunningStats
     goal: RunningStats
+    rel: tuple[int, ...] = struct.field(pytree_node=False, default=())
 
     @classmethod
-    def create(cls, obs_dim: int, goal_dim: int) -> "Normalizer":
-        return cls(obs=RunningStats.create(obs_dim), goal=RunningStats.create(goal_dim))
+    def create(cls, obs_dim: int, goal_dim: int, rel: tuple[int, ...] = ()) -> "Normalizer":
+        return cls(obs=RunningStats.create(obs_dim), goal=RunningStats.create(goal_dim), rel=tuple(rel))
 
     def __call__(self, obs, goal, clip: float):
-        return self.obs.normalize(obs, clip), self.goal.normalize(goal, clip)
+        o, g = self.obs.normalize(obs, clip), self.goal.normalize(goal, clip)
+        if self.rel:
+            diff = (goal - obs[..., jnp.asarray(self.rel)]) / jnp.sqrt(jnp.maximum(self.goal.var, 1e-4))
+            g = jnp.concatenate([g, jnp.clip(diff, -clip, clip)], -1)
+        return o, g

@@ -31,6 +31,7 @@ from flax import serialization
 
 from gcil_jax import checkpoint as ckpt
 from gcil_jax.config import Config, make_env
+from gcil_jax.learner import goal_width, make_normalizer
 from gcil_jax.networks import Actor, Normalizer
 from gcil_jax.rollout import exploration
 from gcil_jax.rundir import TrainingError, load_run_config, warn
@@ -113,13 +114,14 @@ def load_exported(path: str) -> Callable[[np.ndarray, np.ndarray], jax.Array]:
     return exported.call
 
 
-def _policy_template(cfg: Config, obs_dim: int, goal_dim: int, act_dim: int) -> dict:
+def _policy_template(cfg: Config, env) -> dict:
     """The checkpoint subtree a policy needs, as abstract arrays with the run's seed axis."""
-    actor = Actor(hidden=cfg.hidden, act_dim=act_dim, weight_init=cfg.net_init)
+    actor = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
 
     def one(_):
-        p = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, obs_dim)), jnp.zeros((1, goal_dim)))["params"]
-        return {"actor": p, "norm": serialization.to_state_dict(Normalizer.create(obs_dim, goal_dim))}
+        p = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, env.obs_dim)),
+                       jnp.zeros((1, goal_width(cfg, env))))["params"]
+        return {"actor": p, "norm": serialization.to_state_dict(make_normalizer(cfg, env))}
 
     shapes = jax.eval_shape(jax.vmap(one), jnp.arange(cfg.seeds))
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), shapes)
@@ -137,7 +139,7 @@ def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 
     if not ckpt.saved_steps(ckpt_dir):
         raise TrainingError(f"{run_dir!r} holds no checkpoint")
     env = make_env(cfg)
-    template = _policy_template(cfg, env.obs_dim, env.goal_dim, env.act_dim)
+    template = _policy_template(cfg, env)
     mgr = ckpt.manager(ckpt_dir)
     try:
         (state, meta), step, why = ckpt.restore_choice(
@@ -146,7 +148,7 @@ def load_policy(run_dir: str, checkpoint: str | int = "best", seed_index: int = 
     finally:
         mgr.close()
     one = jax.tree.map(lambda x: jnp.asarray(x[seed_index]), state)
-    norm = serialization.from_state_dict(Normalizer.create(env.obs_dim, env.goal_dim), one["norm"])
+    norm = serialization.from_state_dict(make_normalizer(cfg, env), one["norm"])
     info = {"run_dir": os.path.abspath(run_dir), "step": step, "iteration": meta.get("iteration"),
             "checkpoint": why, "seed": cfg.seed + seed_index,
             "run_coverage": None if not coverage else float(coverage["coverage"])}

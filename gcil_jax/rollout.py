@@ -39,7 +39,7 @@ def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> No
     else:
         goal = norm.goal.update(jnp.concatenate([eps.ag, eps.goal[:, None]], 1),
                                 jnp.concatenate([valid, valid[:, :1]], 1))
-    return Normalizer(obs=norm.obs.update(eps.obs, valid), goal=goal)
+    return norm.replace(obs=norm.obs.update(eps.obs, valid), goal=goal)
 
 
 def rollout(cfg: Config, env: GoalEnv, nets: Nets, learner: Learner, key) -> tuple[Learner, dict]:
