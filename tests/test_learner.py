@@ -7,6 +7,7 @@ import optax
 import pytest
 
 from conftest import tiny
+from gcil_jax.config import Config
 from gcil_jax import buffer as rb
 from gcil_jax.demos import collect_episodes, noisy_expert
 from gcil_jax.losses import critic_loss
@@ -177,3 +178,30 @@ def test_the_discriminator_rate_decays_over_its_own_updates_only_when_asked(env)
     for f, n in ((pol, n_policy), (on, n_disc)):
         np.testing.assert_allclose([float(f(0)), float(f(n // 2)), float(f(n))], [1e-3, 0.55e-3, 1e-4], rtol=1e-6)
     assert lr_schedule(tiny(lr_decay="none", disc_lr_decay=True), env, 1e-3, disc=True) == 1e-3
+
+
+@pytest.mark.parametrize("task", ["four_rooms", "block_pusher", "fetch_stack_two"])
+def test_relative_goal_input_is_the_goal_minus_the_achieved_goal(task):
+    """--goal-input relative: the normalised goal is [normalised g, (g - achieved(s)) / std_g],
+    against NumPy, with the achieved goal read by the task's own ``achieved_goal``."""
+    from gcil_jax import envs
+    from gcil_jax.learner import achieved_index, goal_width, make_normalizer
+
+    env = envs.make(task)
+    cfg = Config(env=task, goal_input="relative")
+    rel = achieved_index(env)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(5, env.obs_dim)).astype(np.float32)
+    goal = rng.normal(size=(5, env.goal_dim)).astype(np.float32)
+    np.testing.assert_array_equal(np.asarray(env.achieved_goal(jnp.asarray(obs))), obs[:, list(rel)])
+    norm = make_normalizer(cfg, env)
+    stats = rng.normal(size=(50, env.goal_dim)).astype(np.float32) * 3 + 1
+    norm = norm.replace(goal=norm.goal.update(jnp.asarray(stats)))
+    o, g = norm(jnp.asarray(obs), jnp.asarray(goal), 5.0)
+    assert g.shape == (5, goal_width(cfg, env)) == (5, 2 * env.goal_dim)
+    mean, var = np.asarray(norm.goal.mean), np.asarray(norm.goal.var)
+    np.testing.assert_allclose(np.asarray(g[:, :env.goal_dim]), np.clip((goal - mean) / np.sqrt(var), -5, 5), atol=1e-5)
+    want = np.clip((goal - obs[:, list(rel)]) / np.sqrt(var), -5, 5)
+    np.testing.assert_allclose(np.asarray(g[:, env.goal_dim:]), want, atol=1e-5)
+    o_abs, g_abs = make_normalizer(Config(env=task), env).replace(goal=norm.goal)(jnp.asarray(obs), jnp.asarray(goal), 5.0)
+    np.testing.assert_array_equal(np.asarray(g_abs), np.asarray(g[:, :env.goal_dim]))  # absolute: the first half only

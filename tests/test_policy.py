@@ -1,5 +1,5 @@
 """The policy API (load, act, export) and self-contained run directories, on one tiny run
-trained from a demo file."""
+trained from a demo file (with ``--goal-input relative``: the widest policy input)."""
 import json
 import os
 import shutil
@@ -12,7 +12,7 @@ from conftest import tiny
 from gcil_jax import demos as dm
 from gcil_jax.rundir import file_sha256
 
-CFG = tiny(algo="goalgail", seeds=2)
+CFG = tiny(algo="goalgail", seeds=2, goal_input="relative")
 
 
 @pytest.fixture(scope="module")
