@@ -56,11 +56,6 @@ def make_normalizer(cfg: Config, env: GoalEnv) -> Normalizer:
     return Normalizer.create(env.obs_dim, env.goal_dim, rel)
 
 
-def goal_width(cfg: Config, env: GoalEnv) -> int:
-    """The width of the normalised goal actor and critic take."""
-    return env.goal_dim * (2 if cfg.goal_input == "relative" else 1)
-
-
 # ---------------------------------------------------------------- budget
 def buffer_capacity(cfg: Config, env: GoalEnv) -> int:
     cap = cfg.buffer_episodes or max(1, 1_000_000 // env.horizon)
@@ -150,7 +145,8 @@ def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callabl
         key = jax.random.PRNGKey(seed)
         key, ka, kc = jax.random.split(key, 3)
         o, g, a = jnp.zeros((1, od)), jnp.zeros((1, gd)), jnp.zeros((1, ad))
-        gn = jnp.zeros((1, goal_width(cfg, env)))  # the normalised goal actor and critic see
+        norm = make_normalizer(cfg, env)
+        gn = jnp.zeros((1, norm.goal_width))  # the normalised goal actor and critic see
         key, kd = jax.random.split(key)
         actor = m.actor.init(ka, o, gn)["params"]
         critic = m.critic.init(kc, o, gn, a)["params"]
@@ -158,7 +154,6 @@ def make_init(cfg: Config, env: GoalEnv, m: Model, demos: "rb.Episodes | Callabl
         copy = lambda t: jax.tree.map(lambda x: x + 0.0, t)  # noqa: E731  (own buffers: donation-safe)
         ex = demos(seed, h) if callable(demos) else demos
         expert = rb.from_episodes(ex) if ex is not None else rb.init(1, T, od, gd, ad)
-        norm = make_normalizer(cfg, env)
         if cfg.method.normalise_from_demos:  # no environment data: normalise with the demonstrations
             valid = jnp.arange(T + 1)[None, :] <= expert.length[:, None]
             norm = norm.replace(obs=norm.obs.update(expert.obs, valid), goal=norm.goal.update(expert.ag, valid))

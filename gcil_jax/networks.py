@@ -103,8 +103,12 @@ class RunningStats:
         var = (self.var * self.count + v * n + delta**2 * self.count * n / tot) / tot
         return RunningStats(mean=mean, var=var, count=tot)
 
+    @property
+    def std(self) -> jax.Array:
+        return jnp.sqrt(jnp.maximum(self.var, 1e-4))
+
     def normalize(self, x: jax.Array, clip: float) -> jax.Array:
-        return jnp.clip((x - self.mean) / jnp.sqrt(jnp.maximum(self.var, 1e-4)), -clip, clip)
+        return jnp.clip((x - self.mean) / self.std, -clip, clip)
 
 
 @struct.dataclass
@@ -121,9 +125,14 @@ class Normalizer:
     def create(cls, obs_dim: int, goal_dim: int, rel: tuple[int, ...] = ()) -> "Normalizer":
         return cls(obs=RunningStats.create(obs_dim), goal=RunningStats.create(goal_dim), rel=tuple(rel))
 
+    @property
+    def goal_width(self) -> int:
+        """The width of the normalised goal actor and critic take."""
+        return self.goal.mean.shape[-1] * (2 if self.rel else 1)
+
     def __call__(self, obs, goal, clip: float):
         o, g = self.obs.normalize(obs, clip), self.goal.normalize(goal, clip)
         if self.rel:
-            diff = (goal - obs[..., jnp.asarray(self.rel)]) / jnp.sqrt(jnp.maximum(self.goal.var, 1e-4))
+            diff = (goal - obs[..., list(self.rel)]) / self.goal.std
             g = jnp.concatenate([g, jnp.clip(diff, -clip, clip)], -1)
         return o, g

@@ -31,7 +31,7 @@ from flax import serialization
 
 from gcil_jax import checkpoint as ckpt
 from gcil_jax.config import Config, make_env
-from gcil_jax.learner import goal_width, make_normalizer
+from gcil_jax.learner import make_normalizer
 from gcil_jax.networks import Actor, Normalizer
 from gcil_jax.rollout import exploration
 from gcil_jax.rundir import TrainingError, load_run_config, warn
@@ -118,10 +118,11 @@ def _policy_template(cfg: Config, env) -> dict:
     """The checkpoint subtree a policy needs, as abstract arrays with the run's seed axis."""
     actor = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
 
+    norm = make_normalizer(cfg, env)
+
     def one(_):
-        p = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, env.obs_dim)),
-                       jnp.zeros((1, goal_width(cfg, env))))["params"]
-        return {"actor": p, "norm": serialization.to_state_dict(make_normalizer(cfg, env))}
+        p = actor.init(jax.random.PRNGKey(0), jnp.zeros((1, env.obs_dim)), jnp.zeros((1, norm.goal_width)))["params"]
+        return {"actor": p, "norm": serialization.to_state_dict(norm)}
 
     shapes = jax.eval_shape(jax.vmap(one), jnp.arange(cfg.seeds))
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), shapes)

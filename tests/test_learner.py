@@ -185,7 +185,7 @@ def test_relative_goal_input_is_the_goal_minus_the_achieved_goal(task):
     """--goal-input relative: the normalised goal is [normalised g, (g - achieved(s)) / std_g],
     against NumPy, with the achieved goal read by the task's own ``achieved_goal``."""
     from gcil_jax import envs
-    from gcil_jax.learner import achieved_index, goal_width, make_normalizer
+    from gcil_jax.learner import achieved_index, make_normalizer
 
     env = envs.make(task)
     cfg = Config(env=task, goal_input="relative")
@@ -198,7 +198,7 @@ def test_relative_goal_input_is_the_goal_minus_the_achieved_goal(task):
     stats = rng.normal(size=(50, env.goal_dim)).astype(np.float32) * 3 + 1
     norm = norm.replace(goal=norm.goal.update(jnp.asarray(stats)))
     o, g = norm(jnp.asarray(obs), jnp.asarray(goal), 5.0)
-    assert g.shape == (5, goal_width(cfg, env)) == (5, 2 * env.goal_dim)
+    assert g.shape == (5, norm.goal_width) == (5, 2 * env.goal_dim)
     mean, var = np.asarray(norm.goal.mean), np.asarray(norm.goal.var)
     np.testing.assert_allclose(np.asarray(g[:, :env.goal_dim]), np.clip((goal - mean) / np.sqrt(var), -5, 5), atol=1e-5)
     want = np.clip((goal - obs[:, list(rel)]) / np.sqrt(var), -5, 5)
