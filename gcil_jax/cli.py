@@ -758,14 +758,22 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """The ``gcil-jax`` command: :func:`main`, with other threads' stderr and XLA's C++
-    warnings silenced for the process's life (see :class:`_MainThreadStderr`) unless
-    GCIL_JAX_TRACEBACK is set."""
+    """The ``gcil-jax`` command: :func:`main`, with other threads' stderr and XLA's C++ log
+    silenced for the process's life (see :class:`_MainThreadStderr`) unless GCIL_JAX_TRACEBACK
+    is set or the user set TF_CPP_MIN_LOG_LEVEL."""
     if os.environ.get(DEBUG_ENV, "") in ("", "0"):
         sys.stderr = _MainThreadStderr(sys.stderr)
-        # XLA's C++ warnings (e.g. one per executable loaded from the compilation cache) say nothing to a user
-        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+        quiet_xla_log()
     sys.exit(main())
+
+
+def quiet_xla_log() -> None:
+    """Hide XLA's C++ log unless the user set TF_CPP_MIN_LOG_LEVEL. It says nothing a user acts
+    on: its errors reach Python as exceptions, which the one-line error names. On some CPUs (e.g.
+    AVX-512 AMD) its AOT loader prints, at ERROR level, a long machine-feature notice for every
+    executable read back from the compilation cache (which then loads and runs); level 3 (fatal
+    only) hides it, level 2 does not."""
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 
 if __name__ == "__main__":

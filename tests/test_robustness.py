@@ -318,10 +318,10 @@ def test_a_full_disk_is_one_line(tmp_path):
     env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "1000000"
     r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 1, r.stderr[-3000:]
-    # XLA's own C++ log lines (e.g. its AOT loader's machine-feature notice for each executable read from
-    # the cache, printed at ERROR level on some CPUs) are not gcil-jax's: the rest must be one line
-    ours = [ln for ln in r.stderr.splitlines() if not re.match(r"[EWIF]\d{4} [\d:.]+ +\d+ [\w.]+\.cc:\d+\]", ln)]
-    assert len(ours) == 1 and "cannot write checkpoint step 2" in ours[0], r.stderr[-3000:]
+    # one line in all: XLA's own C++ log (on some CPUs an ERROR-level machine-feature notice for each
+    # executable read from the cache) is hidden by the command too
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "cannot write checkpoint step 2" in lines[0], r.stderr[-3000:]
 
 
 # ------------------------------------------------------------------ demo files outside the task
