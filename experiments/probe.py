@@ -2,7 +2,8 @@
 
 Rolls the run's deterministic policy (``--seed-index``, default 0; ``--checkpoint``, default the
 best) out on the task's evaluation goals and prints what it does.  Four Rooms: coverage per room
-and door.  Block Pusher: how often and how far the block
+and door, and how the failed episodes end (at rest, pushing into a wall or flipping between two
+points, and how far from the goal).  Block Pusher: how often and how far the block
 moved, in which direction, how close the agent got to its own (a, b) goal.  Pick & Place: how
 close the gripper came to the cube, how often the cube moved or was lifted, how close it came to
 its goal (Stack Two: each cube's, and how many episodes start as successes).  All: the discriminator's mean logit on the expert's transitions against the
@@ -47,6 +48,7 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None, che
 
         reg, ok = region_of(g), np.asarray(succ).astype(bool)
         out.update({f"coverage {name}": float(ok[reg == r].mean()) for r, name in enumerate(REGION_NAMES)})
+        out.update(failures_at_rest(obs[..., :2], np.asarray(eps.actions), g, ok))
     elif cfg.env == "block_pusher":  # obs: agent xy, block xy, block velocity
         moved = obs[:, -1, 2:4] - obs[:, 0, 2:4]
         out.update({"block_moved_share": float(np.mean(np.linalg.norm(moved, axis=-1) > 0.05)),
@@ -96,6 +98,24 @@ def probe(run_dir: str, seed_index: int = 0, policy_from: str | None = None, che
         out["disc_logit_policy_success"] = float(per_ep[ok].mean()) if ok.any() else None
         out["disc_logit_policy_failure"] = float(per_ep[~ok].mean()) if (~ok).any() else None
     return out
+
+
+def failures_at_rest(pos: np.ndarray, act: np.ndarray, goal: np.ndarray, reached: np.ndarray,
+                     window: int = 50) -> dict:
+    """How the failed episodes end: ``pos`` (N, T + 1, 2) positions, ``act`` (N, T, 2) actions,
+    ``goal`` (N, 2), ``reached`` (N,).  At rest: the position spans less than 0.5 over the last
+    ``window`` steps; of those, pushing: the mean action norm there is above 0.5 (into a wall, or
+    flipping back and forth between two points), against standing (an action near 0)."""
+    fail = ~np.asarray(reached, bool)
+    if not fail.any():
+        return {"failures": 0}
+    tail = pos[fail, -window - 1:]
+    span = np.linalg.norm(tail.max(1) - tail.min(1), axis=-1)
+    rest = span < 0.5
+    push = rest & (np.linalg.norm(act[fail, -window:], axis=-1).mean(1) > 0.5)
+    return {"failures": int(fail.sum()), "failures_at_rest_share": float(rest.mean()),
+            "failures_pushing_share": float(push.mean()),
+            "failures_final_goal_distance_median": float(np.median(np.linalg.norm(pos[fail, -1] - goal[fail], axis=-1)))}
 
 
 def critic_at_demos(fns, one) -> dict:

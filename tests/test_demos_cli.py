@@ -404,3 +404,24 @@ def test_full_episodes_keep_the_continuation_after_the_first_success(env, demos)
     assert np.all(np.asarray(full_w.length) == w)
     np.testing.assert_allclose(np.asarray(full_w.obs), np.asarray(full.obs))
     assert _train_config(parser().parse_args(["train", "--sample-window", "50"])).sample_window == 50
+
+
+def test_failures_at_rest_on_made_up_episodes():
+    """The probe's account of failed Four Rooms episodes, on three made-up ones: one walking away,
+    one standing still, one flipping between two points with full actions."""
+    from gcil_jax.experiments.probe import failures_at_rest
+
+    t = np.arange(101, dtype=np.float32)
+    walk = np.stack([0.1 * t, 0 * t], -1)
+    stand = np.stack([0 * t + 3.0, 0 * t], -1)
+    flip = np.stack([(t % 2) * 0.2, 0 * t], -1)
+    pos = np.stack([walk, stand, flip, stand])
+    act = np.zeros((4, 100, 2), np.float32)
+    act[0, :, 0] = 0.5
+    act[2, :, 0] = np.where(np.arange(100) % 2 == 0, 1.0, -1.0)
+    goal = np.array([[0.0, 5.0], [0.0, 5.0], [0.0, 5.0], [3.0, 0.0]], np.float32)
+    res = failures_at_rest(pos, act, goal, np.array([False, False, False, True]))
+    assert res["failures"] == 3
+    assert abs(res["failures_at_rest_share"] - 2 / 3) < 1e-6 and abs(res["failures_pushing_share"] - 1 / 3) < 1e-6
+    assert abs(res["failures_final_goal_distance_median"] - np.hypot(3.0, 5.0)) < 1e-5
+    assert failures_at_rest(pos, act, goal, np.ones(4, bool)) == {"failures": 0}
