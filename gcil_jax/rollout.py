@@ -23,8 +23,13 @@ def exploration(a, key, noise, random_eps):
 
 
 def explore(cfg: Config, nets: Nets, learner: Learner, obs, goal, key):
-    """The policy plus Gaussian noise ``noise_eps``, or with probability ``random_eps`` a uniform action."""
-    return exploration(act(nets, learner, obs, goal), key, cfg.noise_eps, cfg.random_eps)
+    """The policy plus Gaussian noise ``noise_eps``, or with probability ``random_eps`` a uniform
+    action; the first ``greedy_envs`` envs (of ``obs``' leading axis) get the policy's own action."""
+    a = act(nets, learner, obs, goal)
+    noisy = exploration(a, key, cfg.noise_eps, cfg.random_eps)
+    if cfg.greedy_envs == 0:
+        return noisy
+    return jnp.where((jnp.arange(a.shape[0]) < cfg.greedy_envs)[:, None], a, noisy)
 
 
 def fold_episodes(norm: Normalizer, eps: rb.Episodes, desired_goals: bool) -> Normalizer:

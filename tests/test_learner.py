@@ -1,4 +1,5 @@
 """Learner sanity: TD error and BC loss fall; expert relabeling helps BC reach demo states."""
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -205,3 +206,26 @@ def test_relative_goal_input_is_the_goal_minus_the_achieved_goal(task):
     np.testing.assert_allclose(np.asarray(g[:, env.goal_dim:]), want, atol=1e-5)
     o_abs, g_abs = make_normalizer(Config(env=task), env).replace(goal=norm.goal)(jnp.asarray(obs), jnp.asarray(goal), 5.0)
     np.testing.assert_array_equal(np.asarray(g_abs), np.asarray(g[:, :env.goal_dim]))  # absolute: the first half only
+
+
+def test_greedy_envs_act_without_exploration(env):
+    """--greedy-envs K: the first K envs of a rollout take the policy's own action, the others
+    explore; more greedy envs than envs is refused."""
+    from gcil_jax.learner import act
+    from gcil_jax.rollout import explore
+
+    cfg = tiny(n_envs=3, greedy_envs=2, noise_eps=0.5, random_eps=0.5)
+    fns = make_train(cfg, env, None)
+    one = jax.tree.map(lambda x: x[0], fns.init(jax.random.PRNGKey(0)))
+    s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 3))
+    want = np.asarray(act(fns.nets, one, s.obs, s.goal))
+    for k in range(3):
+        key = jax.random.PRNGKey(10 + k)
+        got = np.asarray(explore(cfg, fns.nets, one, s.obs, s.goal, key))
+        np.testing.assert_array_equal(got[:2], want[:2])
+        assert not np.allclose(got[2], want[2])
+        ours = np.asarray(explore(dataclasses.replace(cfg, greedy_envs=0), fns.nets, one, s.obs, s.goal, key))
+        np.testing.assert_array_equal(ours[2], got[2])  # the exploring env's draw is the one without greedy envs
+        assert not np.allclose(ours[:2], want[:2])
+    with pytest.raises(ValueError, match="--greedy-envs must be at most --n-envs"):
+        Config(n_envs=8, greedy_envs=9).validate()
