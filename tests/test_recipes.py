@@ -20,7 +20,9 @@ ROOT = Path(__file__).parents[1]
 # Every result row the README reports with `gcil-jax train --env E --algo A [FLAGS]`: the committed
 # run directories that produced it (FLAGS: the row's command's own flags, e.g. a shorter budget).
 RESULT_ROWS = [
-    ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95"),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s012"),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s34"),
+    ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95", ("--greedy-envs", "0")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12", ("--recipe", "tuned")),
     ("block_pusher", "gail", "results/block_pusher_authors/logs/gail", ("--recipe", "tuned")),
@@ -69,7 +71,10 @@ def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
 
 def test_four_rooms_default_is_the_base_and_figures_use_fast():
     cfg = _train_config(parser().parse_args(["train"]))
-    assert _settings(cfg) == _settings(dataclasses.replace(Config(), buffer_episodes=16667)) and cfg.recipe == "tuned"
+    assert _settings(cfg) == _settings(dataclasses.replace(Config(), buffer_episodes=16667, greedy_envs=1))
+    assert cfg.recipe == "tuned"
+    her = _train_config(parser().parse_args(["train", "--algo", "her"]))  # the greedy env is goalGAIL's only
+    assert _settings(her) == _settings(dataclasses.replace(Config(), algo="her", buffer_episodes=16667))
     fast = recipes.resolve("four_rooms", purpose="experiments")
     assert fast.recipe == "fast" and fast.hidden == (64, 64) and fast.lr_decay == "none"
     assert fast.disc_relabel_p is None  # "auto": the policy's
