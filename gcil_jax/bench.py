@@ -173,7 +173,8 @@ def main(env: str, algos: list[str], seeds: list[int], recipe: str, out: str | N
         print(markdown(rows[-len(seeds):]), flush=True)
     scaling = []
     for n in scale_envs or []:
-        cfg = resolve(env, recipe, ({"algo": algos[0], "n_envs": n, "cycles_per_chunk": 1, "seeds": 1},))
+        # greedy envs (no noise) cost what exploring ones cost; a recipe's would not fit a 1-env point
+        cfg = resolve(env, recipe, ({"algo": algos[0], "n_envs": n, "cycles_per_chunk": 1, "seeds": 1, "greedy_envs": 0},))
         scaling.append(bench_one(cfg, repeats, flops=False))
         r = scaling[-1]
         print(f"n_envs {n:5d}: {r['env_steps_per_s']:>12,.0f} env steps/s, {r['updates_per_s']:>8,.0f} updates/s, "

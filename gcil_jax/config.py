@@ -123,7 +123,7 @@ class Config:
     noise_eps: float = opt(0.15, "learner", "exploration: Gaussian action noise std", lo=0.0)
     greedy_envs: int = opt(0, "learner", "how many of each rollout's n_envs episodes run the policy without "
                            "exploration (stored like the others, so the critic sees where the deterministic "
-                           "policy comes to rest); at most n_envs", lo=0)
+                           "policy comes to rest); below n_envs", lo=0)
     norm_clip: float = opt(5.0, "learner", "normalised observations and goals are clipped to +-this", lo=0.0,
                            lo_open=True)
     goal_norm: str = opt("achieved", "learner", "what the goal normaliser is fed: achieved = every achieved goal of "
@@ -264,8 +264,9 @@ class Config:
         self._check_types()
         for f in dataclasses.fields(self):
             check_value(f, getattr(self, f.name))
-        if self.greedy_envs > self.n_envs:
-            raise ValueError(f"--greedy-envs must be at most --n-envs ({self.n_envs}), got {self.greedy_envs}")
+        if self.greedy_envs >= self.n_envs > 0 and self.greedy_envs > 0:
+            raise ValueError(f"--greedy-envs must be below --n-envs ({self.n_envs}), so that one env explores; "
+                             f"got {self.greedy_envs} (--greedy-envs 0: every env explores)")
         return self
 
 

@@ -227,5 +227,8 @@ def test_greedy_envs_act_without_exploration(env):
         ours = np.asarray(explore(dataclasses.replace(cfg, greedy_envs=0), fns.nets, one, s.obs, s.goal, key))
         np.testing.assert_array_equal(ours[2], got[2])  # the exploring env's draw is the one without greedy envs
         assert not np.allclose(ours[:2], want[:2])
-    with pytest.raises(ValueError, match="--greedy-envs must be at most --n-envs"):
-        Config(n_envs=8, greedy_envs=9).validate()
+    for n in (8, 9):  # one env at least explores
+        with pytest.raises(ValueError, match="--greedy-envs must be below --n-envs"):
+            Config(n_envs=8, greedy_envs=n).validate()
+    Config(n_envs=8, greedy_envs=7).validate()
+    Config(n_envs=1, greedy_envs=0).validate()
