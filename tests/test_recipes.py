@@ -22,6 +22,8 @@ ROOT = Path(__file__).parents[1]
 RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s012"),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s34"),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567"),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy2_s012", ("--greedy-envs", "2")),
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95", ("--greedy-envs", "0")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12", ("--recipe", "tuned")),
@@ -39,7 +41,9 @@ RESULT_ROWS = [
      ("--seeds", "3", "--total-steps", "300000")),
     ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50_1200k_s0"),
     ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50_1200k_s1"),
+    ("fetch_stack_two", "goalgail", "results/fetch_stack_two_robot/logs/goalgail_window50_1200k_s2"),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_1200k_s0"),
+    ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_1200k_s0"),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her", ("--total-steps", "300000")),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_s12", ("--total-steps", "300000")),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail", ("--total-steps", "300000")),
