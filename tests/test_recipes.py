@@ -23,6 +23,7 @@ RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s012"),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s34"),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567"),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy0_s567", ("--greedy-envs", "0")),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy2_s012", ("--greedy-envs", "2")),
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95", ("--greedy-envs", "0")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
