@@ -179,7 +179,7 @@ class Config:
                        "giving each the smallest share; a count that does not divide seeds repeats the last seed; "
                        "0 = all of this machine's. A resource setting: resume may change it", lo=0)
     recipe: str = opt("tuned", "run", "the task's recipe this config was resolved from (gcil_jax/recipes/TASK.toml)")
-    recipe_version: int = opt(5, "run", "version of that recipe file", lo=0)
+    recipe_version: int = opt(6, "run", "version of that recipe file", lo=0)
 
     # ---------------------------------------------------------------- derived switches
     @property

@@ -153,8 +153,8 @@ def test_defaults_are_the_tuned_recipe_and_figures_keep_fast():
     from gcil_jax.config import Config
 
     cfg = _train_config(build_parser().parse_args(["train"]))
-    # the base defaults with the authors' 5e6-transition buffer (300-step episodes)
-    assert cfg == dataclasses.replace(Config(), buffer_episodes=16667) and cfg.recipe == "tuned"
+    # the base defaults with the authors' 5e6-transition buffer (300-step episodes) and goalGAIL's greedy env
+    assert cfg == dataclasses.replace(Config(), buffer_episodes=16667, greedy_envs=1) and cfg.recipe == "tuned"
     assert cfg.hidden == (128, 128) and cfg.lr_decay == "linear" and cfg.total_steps == 2_400_000
     assert cfg.disc_relabel_p == 0.0
     fast = _train_config(build_parser().parse_args(["train", "--recipe", "fast"]))
