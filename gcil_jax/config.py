@@ -264,7 +264,7 @@ class Config:
         self._check_types()
         for f in dataclasses.fields(self):
             check_value(f, getattr(self, f.name))
-        if self.greedy_envs >= self.n_envs > 0 and self.greedy_envs > 0:
+        if self.greedy_envs and self.greedy_envs >= self.n_envs:
             raise ValueError(f"--greedy-envs must be below --n-envs ({self.n_envs}), so that one env explores; "
                              f"got {self.greedy_envs} (--greedy-envs 0: every env explores)")
         return self
