@@ -25,6 +25,7 @@ RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567"),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy0_s567", ("--greedy-envs", "0")),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy2_s012", ("--greedy-envs", "2")),
+    ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567_demos0", ("--demo-seeding", "shared")),
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95", ("--greedy-envs", "0")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12", ("--recipe", "tuned")),
@@ -69,8 +70,9 @@ def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
     raw = json.loads((ROOT / run_dir / "config.json").read_text())
     # Runs logged before built-in demos were drawn per seed shared one set (seed 0 draws the same
     # demos either way: demo-seed + 0); the README marks the rows of other seeds "shared demos".
-    expected = "per_seed" if "demo_seeding" in raw else "shared"
-    assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == ("per_seed", expected)
+    flagged = dict(zip(flags[::2], flags[1::2])).get("--demo-seeding")
+    expected = flagged or ("per_seed" if "demo_seeding" in raw else "shared")
+    assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == (flagged or "per_seed", expected)
     assert mine == theirs
 
 
