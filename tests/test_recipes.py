@@ -47,6 +47,7 @@ RESULT_ROWS = [
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_1200k_s0"),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_1200k_s1"),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_1200k_s0"),
+    ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail_1200k_s1"),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her", ("--total-steps", "300000")),
     ("fetch_stack_two", "her", "results/fetch_stack_two_robot/logs/her_s12", ("--total-steps", "300000")),
     ("fetch_stack_two", "gail", "results/fetch_stack_two_robot/logs/gail", ("--total-steps", "300000")),
