@@ -69,12 +69,13 @@ def _settings(cfg: Config) -> dict:
 def test_plain_command_resolves_to_the_logged_config(env, algo, run_dir, flags):
     logged = load_run_config(str(ROOT / run_dir))
     cfg = _train_config(parser().parse_args(["train", "--env", env, "--algo", algo, *flags]))
-    assert cfg.recipe == dict(zip(flags[::2], flags[1::2])).get("--recipe", recipes.default_name(env))
+    given = dict(zip(flags[::2], flags[1::2]))
+    assert cfg.recipe == given.get("--recipe", recipes.default_name(env))
     mine, theirs = _settings(cfg), _settings(logged)
     raw = json.loads((ROOT / run_dir / "config.json").read_text())
     # Runs logged before built-in demos were drawn per seed shared one set (seed 0 draws the same
     # demos either way: demo-seed + 0); the README marks the rows of other seeds "shared demos".
-    flagged = dict(zip(flags[::2], flags[1::2])).get("--demo-seeding")
+    flagged = given.get("--demo-seeding")
     expected = flagged or ("per_seed" if "demo_seeding" in raw else "shared")
     assert (mine.pop("demo_seeding"), theirs.pop("demo_seeding")) == (flagged or "per_seed", expected)
     assert mine == theirs
