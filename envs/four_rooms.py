@@ -6,8 +6,9 @@ the cells centred on ``x = -8`` and ``y = -8``, and each inner wall half has a o
 at its middle: ``(-14, -8), (-2, -8), (-8, -14), (-8, -2)``.  Free space is
 ``[-19.5, 3.5]^2`` minus the inner walls: 4 rooms of 11 x 11 cells plus 4 doors = 488
 cells.  The agent is a point of radius 0.1 that starts at ``(0, 0)`` (top-right room); an
-action ``a in [-1, 1]^2`` moves it by ``0.2 * a`` unless the move would put it into a wall
-cell, in which case it stays.  Success is a distance to the goal below 1.0.
+action ``a in [-1, 1]^2`` moves it by ``0.2 * a``; a move into a wall cell slides along the
+wall (``walls="slide"``, the default) or is not taken (``walls="refuse"``, the authors').
+Success is a distance to the goal below 1.0.
 """
 from __future__ import annotations
 
