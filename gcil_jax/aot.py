@@ -4,7 +4,7 @@ program starts without tracing it again.
 JAX's persistent compilation cache (:mod:`gcil_jax.compile_cache`) saves the XLA compile,
 but every run still traces the chunk's Python and lowers it (about 2 s for the Four Rooms
 default).  Here the lowered program is saved with ``jax.export`` beside that cache, keyed by
-everything it is built from: this package's source files, the versions of jax, jaxlib,
+everything it is built from (not the seed: every seed of a config shares it): this package's source files, the versions of jax, jaxlib,
 MuJoCo and gymnasium-robotics, ``XLA_FLAGS``, the devices, the program's config, the
 per-row values' and the learner's shapes and dtypes (the chunk takes the learner's leaves
 and the per-row values as arguments, so no array of the run is baked into the program).
@@ -71,7 +71,9 @@ def key(prog, leaves: list, hyper: dict, demos=None) -> str:
     config without its per-row values, which are arguments; demonstrations given as arrays)."""
     from gcil_jax import hyper as hp
 
-    static = hp.static_key(prog)
+    # the seed ids reach the program only through the learner (an argument) and the built-in
+    # demos only through init, so every seed of a config shares one program
+    static = dataclasses.replace(hp.static_key(prog), seed=0, demo_seed=0)
     cfg = {f.name: getattr(static, f.name) for f in dataclasses.fields(static)}
     demo_digest = hashlib.sha256()
     for x in ([] if demos is None or callable(demos) else jax.tree.leaves(demos)):

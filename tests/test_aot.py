@@ -41,6 +41,26 @@ def test_the_exported_chunk_is_the_traced_one_and_is_loaded_the_second_time(env,
         assert jax.tree.structure(L) == jax.tree.structure(ref)
 
 
+def test_another_seed_loads_the_program_and_computes_its_own_traced_run(env, tmp_path, monkeypatch):
+    from gcil_jax import runs
+
+    monkeypatch.setattr(aot, "folder", lambda: str(tmp_path))
+    cfg = tiny(algo="goalgail", seeds=1)  # built-in demos drawn per seed, in init
+    _, demos0, fns0 = runs.build(cfg, env)
+    assert demos0 is None
+    _, how = aot.chunk(fns0, cfg, fns0.init(runs.seed_ids(cfg)), demos0)
+    assert how == "exported"
+    other = dataclasses.replace(cfg, seed=3)
+    _, demos3, fns3 = runs.build(other, env)
+    ref, ref_info = fns3.chunk_fn(fns3.init(runs.seed_ids(other)), fns3.hyper)
+    run, how = aot.chunk(fns3, other, fns3.init(runs.seed_ids(other)), demos3)
+    assert how == "loaded"
+    L, info = run(fns3.init(runs.seed_ids(other)), fns3.hyper)
+    _same(L, ref)  # bitwise: seed 3's own run, through seed 0's exported program
+    _same(info, ref_info)
+    assert not np.array_equal(np.asarray(L.key), np.asarray(fns0.init(runs.seed_ids(cfg)).key))
+
+
 def test_the_key_follows_what_the_program_is_built_from(env, demos, tmp_path, monkeypatch):
     cfg = tiny(algo="goalgail", seeds=1)
     fns = tr.make_train(cfg, env, demos)
@@ -49,6 +69,7 @@ def test_the_key_follows_what_the_program_is_built_from(env, demos, tmp_path, mo
     assert aot.key(cfg, leaves, fns.hyper, demos) == k
     # per-row values are arguments: a sweep's points share the program
     assert aot.key(dataclasses.replace(cfg, delta=0.7, actor_lr=3e-4), leaves, fns.hyper, demos) == k
+    assert aot.key(dataclasses.replace(cfg, seed=7, demo_seed=3), leaves, fns.hyper, demos) == k  # seeds share it
     assert aot.key(dataclasses.replace(cfg, updates_per_cycle=5), leaves, fns.hyper, demos) != k
     assert cfg.gp_weight > 0 and aot.key(dataclasses.replace(cfg, gp_weight=0.0), leaves, fns.hyper, demos) != k  # another program
     other = jax.tree.map(lambda x: x + 1 if x.dtype == np.float32 else x, demos)
