@@ -52,6 +52,8 @@ RESULT_ROWS = [
     ("block_pusher", "her", "results/block_pusher_authors/logs/her", ("--recipe", "tuned")),
     ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12", ("--recipe", "tuned")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s0"),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
