@@ -4,10 +4,11 @@ program starts without tracing it again.
 JAX's persistent compilation cache (:mod:`gcil_jax.compile_cache`) saves the XLA compile,
 but every run still traces the chunk's Python and lowers it (about 2 s for the Four Rooms
 default).  Here the lowered program is saved with ``jax.export`` beside that cache, keyed by
-everything it is built from (not the seed: every seed of a config shares it): this package's source files, the versions of jax, jaxlib,
-MuJoCo and gymnasium-robotics, ``XLA_FLAGS``, the devices, the program's config, the
-per-row values' and the learner's shapes and dtypes (the chunk takes the learner's leaves
-and the per-row values as arguments, so no array of the run is baked into the program).
+everything it is built from (not the seed: every seed of a config shares it): this package's
+source files, the versions of jax, jaxlib, MuJoCo and gymnasium-robotics, ``XLA_FLAGS``, the
+devices, the program's config, the per-row values' and the learner's shapes and dtypes (the
+chunk takes the learner's leaves and the per-row values as arguments, so no array of the run
+is baked into the program).
 A run whose key is found loads the program (milliseconds) and compiles it, from the
 persistent cache when that holds it.  A program jax cannot export (the MuJoCo tasks on C
 MuJoCo step through host callbacks) is traced as without this, and marked so that later
