@@ -30,27 +30,46 @@ class MLP(nn.Module):
         return nn.Dense(self.out, kernel_init=k)(x)
 
 
+def fourier_features(x, octaves: int, period: float):
+    """``x`` followed by ``sin(2 pi 2^k x / period)`` and ``cos`` of every entry for ``k < octaves``
+    (``octaves`` 0: ``x`` unchanged).  On normalised inputs clipped to ``+-c`` a ``period`` of ``2c``
+    makes the lowest octave span the whole range and the highest resolve ``2c / 2^octaves``."""
+    if octaves == 0:
+        return x
+    freq = 2.0 * jnp.pi * 2.0 ** jnp.arange(octaves, dtype=x.dtype) / period
+    z = (x[..., :, None] * freq).reshape(*x.shape[:-1], -1)
+    return jnp.concatenate([x, jnp.sin(z), jnp.cos(z)], -1)
+
+
 class Actor(nn.Module):
-    """Deterministic policy pi(s, g) in [-1, 1]^act_dim (inputs already normalised)."""
+    """Deterministic policy pi(s, g) in [-1, 1]^act_dim (inputs already normalised; ``fourier``
+    octaves of :func:`fourier_features` over ``period`` on observation and goal)."""
 
     hidden: Sequence[int]
     act_dim: int
     weight_init: str = "lecun"
+    fourier: int = 0
+    period: float = 10.0
 
     @nn.compact
     def __call__(self, obs, goal):
-        return jnp.tanh(MLP(self.hidden, self.act_dim, weight_init=self.weight_init)(jnp.concatenate([obs, goal], -1)))
+        x = fourier_features(jnp.concatenate([obs, goal], -1), self.fourier, self.period)
+        return jnp.tanh(MLP(self.hidden, self.act_dim, weight_init=self.weight_init)(x))
 
 
 class Critic(nn.Module):
-    """Q(s, g, a) on already-normalised inputs, shape ``[...]``."""
+    """Q(s, g, a) on already-normalised inputs, shape ``[...]`` (``fourier`` as the actor's, on
+    observation and goal; the action enters as it is)."""
 
     hidden: Sequence[int]
     weight_init: str = "lecun"
+    fourier: int = 0
+    period: float = 10.0
 
     @nn.compact
     def __call__(self, obs, goal, action):
-        return MLP(self.hidden, 1, weight_init=self.weight_init)(jnp.concatenate([obs, goal, action], -1))[..., 0]
+        x = fourier_features(jnp.concatenate([obs, goal], -1), self.fourier, self.period)
+        return MLP(self.hidden, 1, weight_init=self.weight_init)(jnp.concatenate([x, action], -1))[..., 0]
 
 
 class Discriminator(nn.Module):

@@ -31,7 +31,7 @@ from flax import serialization
 
 from gcil_jax import checkpoint as ckpt
 from gcil_jax.config import Config, make_env
-from gcil_jax.learner import make_normalizer
+from gcil_jax.learner import actor_kw, make_normalizer
 from gcil_jax.networks import Actor, Normalizer
 from gcil_jax.rollout import exploration
 from gcil_jax.rundir import TrainingError, load_run_config, warn
@@ -57,7 +57,7 @@ class Policy:
 
     @functools.cached_property
     def apply(self) -> Callable[[jax.Array, jax.Array], jax.Array]:
-        actor = Actor(hidden=self.cfg.hidden, act_dim=self.act_dim, weight_init=self.cfg.net_init)
+        actor = Actor(**actor_kw(self.cfg, self.act_dim))
         params, norm, clip = self.params, self.norm, self.cfg.norm_clip
 
         def apply(obs, goal):
@@ -116,7 +116,7 @@ def load_exported(path: str) -> Callable[[np.ndarray, np.ndarray], jax.Array]:
 
 def _policy_template(cfg: Config, env) -> dict:
     """The checkpoint subtree a policy needs, as abstract arrays with the run's seed axis."""
-    actor = Actor(hidden=cfg.hidden, act_dim=env.act_dim, weight_init=cfg.net_init)
+    actor = Actor(**actor_kw(cfg, env.act_dim))
 
     norm = make_normalizer(cfg, env)
 
