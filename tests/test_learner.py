@@ -232,3 +232,27 @@ def test_greedy_envs_act_without_exploration(env):
             Config(n_envs=8, greedy_envs=n).validate()
     Config(n_envs=8, greedy_envs=7).validate()
     Config(n_envs=1, greedy_envs=0).validate()
+
+
+def test_fourier_inputs_match_a_numpy_oracle_and_widen_actor_and_critic(env):
+    """--fourier K: every normalised observation and goal entry x also enters as sin / cos of
+    2 pi 2^k x / (2 norm_clip), k < K (NumPy), ahead of the first layer of actor and critic; the
+    critic's action enters as it is."""
+    from gcil_jax.learner import make_model
+    from gcil_jax.networks import fourier_features
+
+    x = np.random.default_rng(2).uniform(-5, 5, size=(3, 4)).astype(np.float32)
+    ang = 2 * np.pi * x[..., None] * 2.0 ** np.arange(3) / 10.0
+    want = np.concatenate([x, np.sin(ang).reshape(3, -1), np.cos(ang).reshape(3, -1)], -1)
+    np.testing.assert_allclose(np.asarray(fourier_features(jnp.asarray(x), 3, 10.0)), want, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(fourier_features(jnp.asarray(x), 0, 10.0)), x)
+
+    cfg = tiny(fourier=3)
+    model = make_model(cfg, env)
+    o, g, a = jnp.zeros((1, env.obs_dim)), jnp.zeros((1, env.goal_dim)), jnp.zeros((1, env.act_dim))
+    width = (env.obs_dim + env.goal_dim) * 7
+    actor = model.actor.init(jax.random.PRNGKey(0), o, g)["params"]
+    critic = model.critic.init(jax.random.PRNGKey(0), o, g, a)["params"]
+    assert actor["MLP_0"]["Dense_0"]["kernel"].shape[0] == width
+    assert critic["MLP_0"]["Dense_0"]["kernel"].shape[0] == width + env.act_dim
+    assert model.actor.period == model.critic.period == 2 * cfg.norm_clip

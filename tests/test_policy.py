@@ -1,5 +1,5 @@
 """The policy API (load, act, export) and self-contained run directories, on one tiny run
-trained from a demo file (with ``--goal-input relative``: the widest policy input)."""
+trained from a demo file (with ``--goal-input relative`` and ``--fourier 2``: the widest policy input)."""
 import json
 import os
 import shutil
@@ -12,7 +12,7 @@ from conftest import tiny
 from gcil_jax import demos as dm
 from gcil_jax.rundir import file_sha256
 
-CFG = tiny(algo="goalgail", seeds=2, goal_input="relative")
+CFG = tiny(algo="goalgail", seeds=2, goal_input="relative", fourier=2)
 
 
 @pytest.fixture(scope="module")
