@@ -28,9 +28,11 @@ RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567_demos0", ("--demo-seeding", "shared")),
     # one seed per command: the default and three variants (results/four_rooms_one_seed)
     *[("four_rooms", "goalgail", f"results/four_rooms_one_seed/logs/{name}_s{s}", flags)
-      for name, flags, n in (("base", (), 6), ("demos40", ("--n-demos", "40"), 6),
-                             ("polyak098", ("--polyak", "0.98"), 3), ("reps02", ("--random-eps", "0.2"), 3))
-      for s in range(n)],
+      for name, flags, seeds in (("base", (), range(6)), ("demos40", ("--n-demos", "40"), range(6)),
+                                 ("polyak098", ("--polyak", "0.98"), range(3)),
+                                 ("reps02", ("--random-eps", "0.2"), range(3)),
+                                 ("fourier7", ("--fourier", "7"), (0, 1, 2, 3, 5)))
+      for s in seeds],
     ("four_rooms", "goalgail", "results/sweeps/four_rooms_buffer5m/polyak=0.95", ("--greedy-envs", "0")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail", ("--recipe", "tuned")),
     ("block_pusher", "goalgail", "results/block_pusher_authors/logs/goalgail_s12", ("--recipe", "tuned")),
