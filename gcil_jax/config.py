@@ -126,8 +126,8 @@ class Config:
                            "policy comes to rest); below n_envs", lo=0)
     fourier: int = opt(0, "learner", "Fourier features of actor and critic inputs: each normalised observation and "
                        "goal entry x also enters as sin and cos of 2 pi 2^k x / (2 norm-clip) for k < this (0: the "
-                       "normalised inputs alone, the authors'); resolves walls and doors finer than a plain MLP "
-                       "on the coordinates", lo=0)
+                       "normalised inputs alone, the authors'); lets the networks vary faster with position (on "
+                       "Four Rooms, 7 ends below 0: results/four_rooms_one_seed)", lo=0)
     norm_clip: float = opt(5.0, "learner", "normalised observations and goals are clipped to +-this", lo=0.0,
                            lo_open=True)
     goal_norm: str = opt("achieved", "learner", "what the goal normaliser is fed: achieved = every achieved goal of "

@@ -95,10 +95,14 @@ def annealed(value, factor, rollouts: jax.Array, every: int, start: int = 0) -> 
 
 
 # ---------------------------------------------------------------- networks and optimisers
+def critic_kw(cfg: Config) -> dict[str, Any]:
+    """The module fields actor and critic share for ``cfg``: sizes, init and input features."""
+    return dict(hidden=cfg.hidden, weight_init=cfg.net_init, fourier=cfg.fourier, period=2 * cfg.norm_clip)
+
+
 def actor_kw(cfg: Config, act_dim: int) -> dict[str, Any]:
     """The actor's module fields for ``cfg`` (training and every policy loader build it alike)."""
-    return dict(hidden=cfg.hidden, act_dim=act_dim, weight_init=cfg.net_init, fourier=cfg.fourier,
-                period=2 * cfg.norm_clip)
+    return dict(critic_kw(cfg), act_dim=act_dim)
 
 
 class Model(NamedTuple):
@@ -114,7 +118,7 @@ class Model(NamedTuple):
 
 def make_model(cfg: Config, env: GoalEnv) -> Model:
     actor = Actor(**actor_kw(cfg, env.act_dim))
-    critic = Critic(hidden=cfg.hidden, weight_init=cfg.net_init, fourier=cfg.fourier, period=2 * cfg.norm_clip)
+    critic = Critic(**critic_kw(cfg))
     disc = Discriminator(hidden=cfg.disc_hidden, weight_init=cfg.disc_init)
     nets = Nets(actor=lambda p, o, g: actor.apply({"params": p}, o, g),
                 critic=lambda p, o, g, a: critic.apply({"params": p}, o, g, a), norm_clip=cfg.norm_clip)

@@ -26,7 +26,7 @@ RESULT_ROWS = [
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy0_s567", ("--greedy-envs", "0")),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy2_s012", ("--greedy-envs", "2")),
     ("four_rooms", "goalgail", "results/four_rooms_greedy_envs/logs/greedy1_s567_demos0", ("--demo-seeding", "shared")),
-    # one seed per command: the default and three variants (results/four_rooms_one_seed)
+    # one seed per command: the default and four variants (results/four_rooms_one_seed)
     *[("four_rooms", "goalgail", f"results/four_rooms_one_seed/logs/{name}_s{s}", flags)
       for name, flags, seeds in (("base", (), range(6)), ("demos40", ("--n-demos", "40"), range(6)),
                                  ("polyak098", ("--polyak", "0.98"), range(3)),
