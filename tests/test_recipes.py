@@ -46,6 +46,8 @@ RESULT_ROWS = [
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s2"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s0",
      ("--recipe", "paper")),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s2",
+     ("--recipe", "paper")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
