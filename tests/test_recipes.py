@@ -48,6 +48,8 @@ RESULT_ROWS = [
      ("--recipe", "paper")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s2",
      ("--recipe", "paper")),
+    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s1",
+     ("--recipe", "paper")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
