@@ -41,15 +41,9 @@ RESULT_ROWS = [
     ("block_pusher", "her", "results/block_pusher_authors/logs/her", ("--recipe", "tuned")),
     ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12", ("--recipe", "tuned")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail"),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s0"),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s1"),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_1200k_s2"),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s0",
-     ("--recipe", "paper")),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s2",
-     ("--recipe", "paper")),
-    ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail_paper_1200k_s1",
-     ("--recipe", "paper")),
+    # one seed per command to 1.2M: tuned and the authors' recipe (results/fetch_pick_and_place_robot)
+    *[("fetch_pick_and_place", "goalgail", f"results/fetch_pick_and_place_robot/logs/{name}_1200k_s{s}", flags)
+      for name, flags in (("goalgail", ()), ("goalgail_paper", ("--recipe", "paper"))) for s in range(3)],
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
