@@ -42,8 +42,11 @@ RESULT_ROWS = [
     ("block_pusher", "her", "results/block_pusher_authors/logs/her_s12", ("--recipe", "tuned")),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_robot/logs/goalgail"),
     # one seed per command to 1.2M: tuned and the authors' recipe (results/fetch_pick_and_place_robot)
-    *[("fetch_pick_and_place", "goalgail", f"results/fetch_pick_and_place_robot/logs/{name}_1200k_s{s}", flags)
-      for name, flags in (("goalgail", ()), ("goalgail_paper", ("--recipe", "paper"))) for s in range(3)],
+    *[("fetch_pick_and_place", algo, f"results/fetch_pick_and_place_robot/logs/{name}_1200k_s{s}", flags)
+      for algo, name, flags, seeds in (("goalgail", "goalgail", (), range(3)),
+                                       ("goalgail", "goalgail_paper", ("--recipe", "paper"), range(3)),
+                                       ("her", "her", (), (0,)))
+      for s in seeds],
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s2"),
