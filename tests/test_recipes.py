@@ -45,7 +45,7 @@ RESULT_ROWS = [
     *[("fetch_pick_and_place", algo, f"results/fetch_pick_and_place_robot/logs/{name}_1200k_s{s}", flags)
       for algo, name, flags, seeds in (("goalgail", "goalgail", (), range(3)),
                                        ("goalgail", "goalgail_paper", ("--recipe", "paper"), range(3)),
-                                       ("her", "her", (), (0,)), ("gail", "gail", (), (0,)))
+                                       ("her", "her", (), (0, 1)), ("gail", "gail", (), (0, 1)))
       for s in seeds],
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s0"),
     ("fetch_pick_and_place", "goalgail", "results/fetch_pick_and_place_gp0/logs/goalgail_s1"),
